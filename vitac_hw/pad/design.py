@@ -1,0 +1,157 @@
+"""The pad design description: one text file that fabrication, pose and policy all read.
+
+Why a file and not constants: a lab builds 16x16, 8x8 or 12x32 pads, and the unit
+positions used by pose estimation must be the ones the fabrication guide cut.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vitac_hw.protocol import MAX_LINES
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DESIGN_DIR = REPO_ROOT / "fabrication" / "pads"
+DEFAULT_DESIGN = DESIGN_DIR / "vitac-16x16.toml"
+AXES = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+
+
+class DesignError(ValueError):
+    """A design file is malformed; the message names the offending field."""
+
+
+@dataclass(frozen=True)
+class Thread:
+    type: str = "stainless thin conductive thread"
+    diameter_mm: float = 0.3
+
+
+@dataclass(frozen=True)
+class Connector:
+    part: str = "FFC05001-16SBB124W5M"
+    pins: int = 16
+    pitch_mm: float = 0.5
+
+
+@dataclass(frozen=True)
+class Mounting:
+    finger: str = "fin-ray-tpu"
+    row_axis: str = "+x"
+    col_axis: str = "+y"
+    center_mm: tuple[float, float] = (45.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PadDesign:
+    """A rows x cols pad with square cells of ``pitch_mm``; see fabrication/pads/*.toml."""
+
+    name: str = "vitac-16x16"
+    rows: int = 16
+    cols: int = 16
+    pitch_mm: float = 1.75
+    margin_mm: float = 3.0
+    thickness_mm: float = 0.8
+    tail_length_mm: float = 25.0
+    thread: Thread = field(default_factory=Thread)
+    connector: Connector = field(default_factory=Connector)
+    mounting: Mounting = field(default_factory=Mounting)
+
+    @property
+    def active_size_mm(self) -> tuple[float, float]:
+        """(length along rows, width along cols) of the sensing area."""
+        return (self.rows * self.pitch_mm, self.cols * self.pitch_mm)
+
+    @property
+    def outline_mm(self) -> tuple[float, float]:
+        """Film outline without the tail: active area plus margin on each side."""
+        a, b = self.active_size_mm
+        return (a + 2 * self.margin_mm, b + 2 * self.margin_mm)
+
+    @property
+    def n_units(self) -> int:
+        return self.rows * self.cols
+
+
+_SECTIONS = {"thread": Thread, "connector": Connector, "mounting": Mounting}
+_TOP_KEYS = {"schema", "name", "rows", "cols", "pitch_mm", "margin_mm", "thickness_mm", "tail_length_mm"}
+
+
+def _check_keys(where: str, data: dict, allowed: set[str]) -> None:
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise DesignError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+
+
+def _build(cls, where: str, data: dict):
+    allowed = set(cls.__dataclass_fields__)
+    _check_keys(where, data, allowed)
+    if "center_mm" in data:
+        c = data["center_mm"]
+        if not (isinstance(c, list) and len(c) == 2 and all(isinstance(v, int | float) for v in c)):
+            raise DesignError(f"{where}.center_mm must be a list of two numbers, got {c!r}")
+        data = {**data, "center_mm": (float(c[0]), float(c[1]))}
+    return cls(**data)
+
+
+def design_from_dict(data: dict, source: str = "design") -> PadDesign:
+    """Build and validate a design; every error names the field that is wrong."""
+    if not isinstance(data, dict):
+        raise DesignError(f"{source}: expected a table of keys")
+    _check_keys(source, data, _TOP_KEYS | set(_SECTIONS))
+    if data.get("schema", 1) != 1:
+        raise DesignError(f"{source}.schema: unsupported version {data.get('schema')!r} (this vitac-hw reads 1)")
+    top = {k: v for k, v in data.items() if k in _TOP_KEYS and k != "schema"}
+    sections = {k: _build(cls, f"{source}.{k}", data.get(k, {})) for k, cls in _SECTIONS.items()}
+    design = PadDesign(**top, **sections)
+    validate(design, source)
+    return design
+
+
+def _positive(source: str, name: str, value, integer: bool = False) -> None:
+    kind = int if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kind) or value <= 0:
+        what = "a positive integer" if integer else "a positive number"
+        raise DesignError(f"{source}.{name} must be {what}, got {value!r}")
+
+
+def validate(d: PadDesign, source: str = "design") -> None:
+    for name in ("rows", "cols"):
+        _positive(source, name, getattr(d, name), integer=True)
+    for name in ("pitch_mm", "margin_mm", "thickness_mm", "tail_length_mm"):
+        _positive(source, name, getattr(d, name))
+    _positive(source, "thread.diameter_mm", d.thread.diameter_mm)
+    _positive(source, "connector.pins", d.connector.pins, integer=True)
+    _positive(source, "connector.pitch_mm", d.connector.pitch_mm)
+    if d.thread.diameter_mm >= d.pitch_mm:
+        raise DesignError(f"{source}.thread.diameter_mm ({d.thread.diameter_mm}) must be below pitch_mm ({d.pitch_mm})")
+    for name in ("rows", "cols"):
+        n = getattr(d, name)
+        if n > d.connector.pins:
+            raise DesignError(f"{source}.{name}: {n} threads but connector.pins is {d.connector.pins}")
+        if n > MAX_LINES:
+            raise DesignError(f"{source}.{name}: {n} threads, but one reading board drives and senses at most "
+                              f"{MAX_LINES} lines per side")
+    m = d.mounting
+    for name in ("row_axis", "col_axis"):
+        if getattr(m, name) not in AXES:
+            raise DesignError(f"{source}.mounting.{name} must be one of {', '.join(AXES)}, got {getattr(m, name)!r}")
+    if m.row_axis[1] == m.col_axis[1]:
+        raise DesignError(f"{source}.mounting: row_axis {m.row_axis} and col_axis {m.col_axis} must be orthogonal")
+    if not isinstance(d.name, str) or not d.name or any(ch in d.name for ch in "/\\") or ".." in d.name:
+        raise DesignError(f"{source}.name must be a plain non-empty name, got {d.name!r}")
+
+
+def load_design(path: str | Path | None = None) -> PadDesign:
+    """Load a design file (default: the paper's 16x16 pad)."""
+    p = Path(path) if path is not None else DEFAULT_DESIGN
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DesignError(f"cannot read design file {p}: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"{p}: not valid TOML: {exc}") from None
+    return design_from_dict(data, source=p.name)

@@ -1,0 +1,172 @@
+"""Pad physics: force on each unit -> Velostat conductance -> sensed voltage -> ADC count.
+
+The readout drives one line at Vcc while the shift registers hold the others at 0 V,
+and the mux connects one sense line to the ADC, pulled down by R_ref. So
+
+    V_ij / Vcc = G_ij / (sum_k G_kj + 1/R_ref)
+
+where k runs over all driven lines on sense line j. This is what makes a reading
+roughly linear in log(force) over 1-9 N and produces cross-talk between units
+that share a sense line.
+
+The simulated pad is deliberately as imperfect as a real one (docs/simulator.md):
+part-to-part gain spread, per-press repeatability, hysteresis, creep, baseline
+drift, ADC noise, and dead lines on some seeds. Every hidden parameter comes from
+one seed, so ``PadModel.from_seed(s)`` is always the same pad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+VCC = 5.0
+R_REF_OHM = 10_000.0      # the sense pull-down on the reading board (docs/board.md explains the choice)
+ADC_LEVELS = 1024
+G_AT_1N = 25e-6           # nominal unit conductance at 1 N (siemens): v(1 N) ~ 0.2 with R_ref = 10 kOhm
+KNEE_SHARPNESS = 6.0      # how abruptly the conductance saturates at f_sat
+UNLOADED_N = 0.02         # below this force a unit counts as unloaded (ends a press)
+ADC_NOISE_LSB = {"fast": 2.0, "precise": 1.0}  # fast mode (1 MHz ADC clock) has ~8 effective bits
+
+
+def sense_voltages(conductance: np.ndarray, r_ref: float = R_REF_OHM) -> np.ndarray:
+    """Normalized sensed voltage v = V/Vcc for every (driven row, sense column) of the readout."""
+    g = np.asarray(conductance, float)
+    return g / (g.sum(axis=0, keepdims=True) + 1.0 / r_ref)
+
+
+def conductance_from_voltages(v: np.ndarray, r_ref: float = R_REF_OHM) -> np.ndarray:
+    """Exact inverse of :func:`sense_voltages` from one full frame (removes the cross-talk)."""
+    v = np.asarray(v, float)
+    denom = r_ref * (1.0 - v.sum(axis=0, keepdims=True))
+    return v / np.maximum(denom, 1e-12 * r_ref)
+
+
+def adc_code(v: np.ndarray) -> np.ndarray:
+    """Ideal 10-bit ADC code of v = Vin/Vref (floor, clipped), as the ATmega328P converts."""
+    return np.clip(np.floor(np.asarray(v, float) * ADC_LEVELS), 0, ADC_LEVELS - 1).astype(np.uint16)
+
+
+@dataclass
+class PadParams:
+    """Hidden parameters of one simulated pad. Tests compare calibration results against these."""
+
+    rows: int
+    cols: int
+    gain: np.ndarray                 # per-unit conductance gain, part-to-part spread (~ +-20 %)
+    alpha: np.ndarray                # per-unit power-law exponent of G(F)
+    f_sat: np.ndarray                # per-unit saturation onset force (N)
+    g_leak: np.ndarray               # no-load conductance (baseline), siemens
+    adc_offset_lsb: float            # ADC offset error
+    dead_rows: list[int] = field(default_factory=list)   # broken driven threads
+    dead_cols: list[int] = field(default_factory=list)   # broken sense threads
+    repeatability: float = 0.03      # per-press multiplicative scatter (1 sigma)
+    hysteresis: float = 0.10         # peak extra conductance while unloading, at half the press peak
+    creep: float = 0.03              # slow rise of G under constant load ...
+    creep_tau_s: float = 2.0         # ... with this time constant
+    drift_lsb_per_min: float = 0.5   # baseline drift of the readout
+    r_ref: float = R_REF_OHM
+
+    @classmethod
+    def from_seed(cls, seed: int, rows: int = 16, cols: int = 16, dead_lines: bool | None = None) -> PadParams:
+        """Draw a pad. ``dead_lines=None`` lets the seed decide (about one pad in three has one)."""
+        rng = np.random.default_rng([0x5EED, seed])
+        shape = (rows, cols)
+        gain = np.exp(rng.normal(0.0, 0.18, shape))   # ~ +-20 % (1 sigma)
+        alpha = rng.normal(1.0, 0.05, shape)
+        f_sat = rng.normal(9.0, 0.4, shape)
+        g_leak = np.exp(rng.normal(np.log(2.5e-7), 0.5, shape))
+        offset = float(rng.uniform(0.0, 1.5))
+        has_dead = rng.random() < 0.35 if dead_lines is None else dead_lines
+        dead_rows: list[int] = []
+        dead_cols: list[int] = []
+        if has_dead:
+            if rng.random() < 0.5:
+                dead_rows.append(int(rng.integers(rows)))
+            else:
+                dead_cols.append(int(rng.integers(cols)))
+        drift = float(rng.normal(0.5, 0.2))
+        return cls(rows, cols, gain, alpha, f_sat, g_leak, offset, dead_rows, dead_cols,
+                   drift_lsb_per_min=drift)
+
+    def alive_mask(self) -> np.ndarray:
+        """True where a unit is connected (no broken thread on its row or column)."""
+        alive = np.ones((self.rows, self.cols), bool)
+        alive[self.dead_rows, :] = False
+        alive[:, self.dead_cols] = False
+        return alive
+
+    def static_conductance(self, forces: np.ndarray) -> np.ndarray:
+        """Conductance for a force map with no history (no hysteresis, creep or scatter)."""
+        f = np.clip(np.asarray(forces, float), 0.0, None)
+        f_eff = f / (1.0 + (f / self.f_sat) ** KNEE_SHARPNESS) ** (1.0 / KNEE_SHARPNESS)
+        g = self.g_leak + self.gain * G_AT_1N * f_eff ** self.alpha
+        return np.where(self.alive_mask(), g, 0.0)
+
+    def true_voltage(self, forces: np.ndarray) -> np.ndarray:
+        """Noise-free normalized voltage map (with cross-talk) for a force map."""
+        return sense_voltages(self.static_conductance(forces), self.r_ref)
+
+
+class PadModel:
+    """A stateful simulated pad: remembers each unit's press history for hysteresis, creep and scatter."""
+
+    def __init__(self, params: PadParams, seed: int = 0) -> None:
+        self.params = params
+        shape = (params.rows, params.cols)
+        self._rng = np.random.default_rng([0xF00D, seed])
+        self._peak = np.zeros(shape)          # peak force of the current press (N)
+        self._press_start = np.zeros(shape)   # time the current press began (s)
+        self._scatter = np.ones(shape)        # this press's repeatability factor
+        self._drift_walk = 0.0
+        self._last_t: float | None = None
+
+    @classmethod
+    def from_seed(cls, seed: int, rows: int = 16, cols: int = 16, dead_lines: bool | None = None) -> PadModel:
+        return cls(PadParams.from_seed(seed, rows, cols, dead_lines), seed)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.params.rows, self.params.cols)
+
+    def conductance(self, forces: np.ndarray, t: float) -> np.ndarray:
+        """Conductance at time ``t`` (s) for a force map, updating the press history."""
+        p = self.params
+        f = np.clip(np.asarray(forces, float), 0.0, None)
+        loaded = f > UNLOADED_N
+        new_press = loaded & (self._peak <= UNLOADED_N)
+        n_new = int(new_press.sum())
+        if n_new:
+            self._press_start[new_press] = t
+            self._scatter[new_press] = np.exp(self._rng.normal(0.0, p.repeatability, n_new))
+        self._peak = np.where(loaded, np.maximum(self._peak, f), 0.0)
+        g = p.static_conductance(f)
+        ratio = np.divide(f, self._peak, out=np.ones_like(f), where=self._peak > 0)
+        hyst = 1.0 + p.hysteresis * 4.0 * ratio * (1.0 - ratio)
+        creep = 1.0 + p.creep * (1.0 - np.exp(-(t - self._press_start) / p.creep_tau_s))
+        load_part = (g - p.g_leak) * np.where(loaded, hyst * creep * self._scatter, 1.0)
+        return np.where(p.alive_mask(), p.g_leak + load_part, 0.0)
+
+    def voltages(self, forces: np.ndarray, t: float) -> np.ndarray:
+        """Normalized sensed-voltage map v = V/Vcc at time ``t`` (this is what the ADC sees)."""
+        return sense_voltages(self.conductance(forces, t), self.params.r_ref)
+
+    def baseline_shift_lsb(self, t: float) -> float:
+        """Readout drift at time ``t``: a slow linear term plus a small random walk, in LSB."""
+        p = self.params
+        if self._last_t is not None and t > self._last_t:
+            self._drift_walk += self._rng.normal(0.0, 0.05 * np.sqrt(t - self._last_t))
+        self._last_t = t
+        return p.adc_offset_lsb + p.drift_lsb_per_min * t / 60.0 + self._drift_walk
+
+    def read(self, forces: np.ndarray, t: float, mode: str = "fast") -> np.ndarray:
+        """One frame of ADC counts, as the reading board would sample it at time ``t``."""
+        v = self.voltages(forces, t)
+        return self.digitize(v, t, mode)
+
+    def digitize(self, v: np.ndarray, t: float, mode: str = "fast") -> np.ndarray:
+        """ADC conversion of a voltage map with offset, drift and noise of the given mode."""
+        noise = self._rng.normal(0.0, ADC_NOISE_LSB[mode], v.shape)
+        shift = self.baseline_shift_lsb(t)
+        return adc_code(v + (noise + shift) / ADC_LEVELS)

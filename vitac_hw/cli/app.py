@@ -12,7 +12,6 @@ import typer
 
 from vitac_hw import __version__
 from vitac_hw.cli.bench import bench_app
-from vitac_hw.cli.common import fail
 from vitac_hw.errors import UserError
 
 app = typer.Typer(
@@ -37,8 +36,11 @@ def _root(
     """vitac-hw: build, read, calibrate and use 3D-ViTac-style piezoresistive tactile pads."""
 
 
-# Command modules (each registers its commands on import). Keep this list sorted.
-from vitac_hw.cli import stream_cmds  # noqa: E402,F401
+# Command modules (each registers its commands on import). One line per module, keep sorted.
+# fmt: off
+# isort: off
+# (command module imports below)
+# isort: on
 
 
 def main() -> None:
@@ -46,7 +48,8 @@ def main() -> None:
     try:
         app()
     except UserError as exc:
-        fail(str(exc))
+        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
+        sys.exit(2)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)

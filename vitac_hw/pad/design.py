@@ -26,6 +26,7 @@ class DesignError(ValueError):
 class Thread:
     type: str = "stainless thin conductive thread"
     diameter_mm: float = 0.3
+    ohm_per_m: float = 50.0          # end-to-end resistance per metre; sets the continuity-check range
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,25 @@ class Mounting:
 
 
 @dataclass(frozen=True)
+class Readout:
+    """How many reading boards read the pad. A board drives and senses at most MAX_LINES lines per side,
+    so a larger pad is built as ``boards`` electrically separate sections split along ``split``."""
+
+    boards: int = 1
+    split: str = "cols"
+
+
+@dataclass(frozen=True)
+class Templates:
+    """Cut sizes that are not fixed by the grid: how far Velostat overlaps the active area, how far the
+    adhesive stays inside the polyimide outline, and the border of the thread-alignment jig."""
+
+    velostat_overlap_mm: float = 1.0
+    adhesive_inset_mm: float = 0.5
+    jig_border_mm: float = 12.0
+
+
+@dataclass(frozen=True)
 class PadDesign:
     """A rows x cols pad with square cells of ``pitch_mm``; see fabrication/pads/*.toml."""
 
@@ -57,6 +77,8 @@ class PadDesign:
     thread: Thread = field(default_factory=Thread)
     connector: Connector = field(default_factory=Connector)
     mounting: Mounting = field(default_factory=Mounting)
+    readout: Readout = field(default_factory=Readout)
+    templates: Templates = field(default_factory=Templates)
 
     @property
     def active_size_mm(self) -> tuple[float, float]:
@@ -73,8 +95,22 @@ class PadDesign:
     def n_units(self) -> int:
         return self.rows * self.cols
 
+    def sections(self) -> list[tuple[range, range]]:
+        """(rows, cols) index ranges read by each board, in board order; one section for a one-board pad."""
+        n = self.readout.boards
+        full_rows, full_cols = range(self.rows), range(self.cols)
+        total = self.cols if self.readout.split == "cols" else self.rows
+        bounds = [round(i * total / n) for i in range(n + 1)]
+        chunks = [range(bounds[i], bounds[i + 1]) for i in range(n)]
+        if self.readout.split == "cols":
+            return [(full_rows, c) for c in chunks]
+        return [(r, full_cols) for r in chunks]
 
-_SECTIONS = {"thread": Thread, "connector": Connector, "mounting": Mounting}
+
+_SECTIONS = {"thread": Thread, "connector": Connector, "mounting": Mounting, "readout": Readout,
+             "templates": Templates}
+SPLIT_AXES = ("rows", "cols")
+MAX_BOARDS = 2  # a split line's two halves leave through opposite edges; a third section would have no exit
 _TOP_KEYS = {"schema", "name", "rows", "cols", "pitch_mm", "margin_mm", "thickness_mm", "tail_length_mm"}
 
 
@@ -122,17 +158,23 @@ def validate(d: PadDesign, source: str = "design") -> None:
     for name in ("pitch_mm", "margin_mm", "thickness_mm", "tail_length_mm"):
         _positive(source, name, getattr(d, name))
     _positive(source, "thread.diameter_mm", d.thread.diameter_mm)
+    _positive(source, "thread.ohm_per_m", d.thread.ohm_per_m)
     _positive(source, "connector.pins", d.connector.pins, integer=True)
     _positive(source, "connector.pitch_mm", d.connector.pitch_mm)
     if d.thread.diameter_mm >= d.pitch_mm:
         raise DesignError(f"{source}.thread.diameter_mm ({d.thread.diameter_mm}) must be below pitch_mm ({d.pitch_mm})")
-    for name in ("rows", "cols"):
+    _validate_readout(d, source)
+    _validate_templates(d, source)
+    sections = d.sections()
+    for axis, name in enumerate(("rows", "cols")):
         n = getattr(d, name)
-        if n > d.connector.pins:
-            raise DesignError(f"{source}.{name}: {n} threads but connector.pins is {d.connector.pins}")
-        if n > MAX_LINES:
-            raise DesignError(f"{source}.{name}: {n} threads, but one reading board drives and senses at most "
-                              f"{MAX_LINES} lines per side")
+        per_board = max(len(s[axis]) for s in sections)
+        split = f" ({per_board} per board)" if len(sections) > 1 else ""
+        if per_board > d.connector.pins:
+            raise DesignError(f"{source}.{name}: {n} threads{split} but connector.pins is {d.connector.pins}")
+        if per_board > MAX_LINES:
+            raise DesignError(f"{source}.{name}: {n} threads{split}, but one reading board drives and senses at most "
+                              f"{MAX_LINES} lines per side; split the pad with [readout] boards = {MAX_BOARDS}")
     m = d.mounting
     for name in ("row_axis", "col_axis"):
         if getattr(m, name) not in AXES:
@@ -141,6 +183,30 @@ def validate(d: PadDesign, source: str = "design") -> None:
         raise DesignError(f"{source}.mounting: row_axis {m.row_axis} and col_axis {m.col_axis} must be orthogonal")
     if not isinstance(d.name, str) or not d.name or any(ch in d.name for ch in "/\\") or ".." in d.name:
         raise DesignError(f"{source}.name must be a plain non-empty name, got {d.name!r}")
+
+
+def _validate_readout(d: PadDesign, source: str) -> None:
+    r = d.readout
+    if r.split not in SPLIT_AXES:
+        raise DesignError(f"{source}.readout.split must be one of {', '.join(SPLIT_AXES)}, got {r.split!r}")
+    if isinstance(r.boards, bool) or not isinstance(r.boards, int) or not 1 <= r.boards <= MAX_BOARDS:
+        raise DesignError(f"{source}.readout.boards must be 1 or {MAX_BOARDS}, got {r.boards!r}")
+    if r.boards > getattr(d, r.split):
+        raise DesignError(f"{source}.readout.boards: {r.boards} boards but only {getattr(d, r.split)} {r.split}")
+
+
+def _validate_templates(d: PadDesign, source: str) -> None:
+    t = d.templates
+    for name in ("velostat_overlap_mm", "adhesive_inset_mm", "jig_border_mm"):
+        value = getattr(t, name)
+        if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+            raise DesignError(f"{source}.templates.{name} must be a number >= 0, got {value!r}")
+    if t.velostat_overlap_mm >= d.margin_mm:
+        raise DesignError(f"{source}.templates.velostat_overlap_mm ({t.velostat_overlap_mm}) must be below "
+                          f"margin_mm ({d.margin_mm}) so the films seal around the Velostat")
+    if t.adhesive_inset_mm >= d.margin_mm - t.velostat_overlap_mm:
+        raise DesignError(f"{source}.templates.adhesive_inset_mm ({t.adhesive_inset_mm}) must leave adhesive beyond "
+                          f"the Velostat: keep it below margin_mm - velostat_overlap_mm")
 
 
 def load_design(path: str | Path | None = None) -> PadDesign:

@@ -110,3 +110,38 @@ def align(times_s: np.ndarray, values: np.ndarray, ticks_s: np.ndarray, rule: st
         w = np.where(nxt > idx, age / span, 0.0).reshape((-1,) + (1,) * (v.ndim - 1))
         out = (1.0 - w) * v[idx] + w * v[nxt]
     return Aligned(ticks, out, idx, age)
+
+
+@dataclass(frozen=True)
+class ClockMap:
+    """``host = host0 + rate * (board - board0)``: one board's clock expressed on the host clock."""
+
+    board0: float
+    host0: float
+    rate: float
+
+    def __call__(self, board_s: np.ndarray) -> np.ndarray:
+        return self.host0 + self.rate * (np.asarray(board_s, float) - self.board0)
+
+    @property
+    def drift_ppm(self) -> float:
+        return (self.rate - 1.0) * 1e6
+
+
+def fit_clock(board_s: np.ndarray, host_s: np.ndarray) -> ClockMap:
+    """Map a board clock onto the host clock from the host arrival time of each frame.
+
+    Why not use arrival times directly: frames arrive in USB chunks, so several share one host
+    time and their spacing is jitter, while the board's stamps are exact. The rate is a least-
+    squares fit (a board resonator runs up to ~0.5% off); the offset is the lower envelope
+    (the least-delayed frame), since arrival can only be late.
+    """
+    b = check_times(board_s, np.asarray(host_s).size, "board clock")
+    h = np.asarray(host_s, float)
+    if not np.isfinite(h).all():
+        raise UserError("host arrival times must be finite")
+    rate = float(np.polyfit(b - b[0], h, 1)[0]) if b.size >= 2 else 1.0
+    if not rate > 0:
+        raise UserError(f"host arrival times run backwards against the board clock (rate {rate:.3g})")
+    host0 = float(np.min(h - rate * (b - b[0])))
+    return ClockMap(float(b[0]), host0, rate)

@@ -97,15 +97,18 @@ def pack_samples(samples: np.ndarray, bits: int = 10) -> bytes:
     return out.tobytes()
 
 
+# High bits of the four samples of a 10-bit group, looked up from the group's fifth byte.
+_HIGH_BITS = ((np.arange(256, dtype=np.uint16)[:, None] >> np.array([0, 2, 4, 6], np.uint16)) & 0x3) << 8
+
+
 def unpack_samples(buf: np.ndarray, n_samples: int, bits: int = 10) -> np.ndarray:
     """Unpack samples; ``buf`` has shape (..., packed_size). Vectorized over leading axes."""
     buf = np.asarray(buf, dtype=np.uint8)
     if bits == 8:
         return buf[..., :n_samples].astype(np.uint16)
-    groups = buf.reshape(*buf.shape[:-1], -1, 5).astype(np.uint16)
-    hi = groups[..., 4:5]
-    shifts = np.array([0, 2, 4, 6], np.uint16)
-    vals = groups[..., :4] | (((hi >> shifts) & 0x3) << 8)
+    groups = buf.reshape(*buf.shape[:-1], -1, 5)
+    vals = _HIGH_BITS[groups[..., 4]]
+    vals |= groups[..., :4]
     return vals.reshape(*buf.shape[:-1], -1)[..., :n_samples]
 
 

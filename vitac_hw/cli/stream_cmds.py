@@ -1,0 +1,229 @@
+"""`vitac-hw ports | info | record | replay | view` and `bench decode`: the streaming commands."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from vitac_hw import protocol as P
+from vitac_hw.cli.app import app
+from vitac_hw.cli.bench import bench_app
+from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.codec import decode_bytes
+from vitac_hw.io.ports import list_boards
+from vitac_hw.io.recording import Recording, RecordingWriter, export_npz
+from vitac_hw.io.stream import DEFAULT_BAUD, MultiStream, query_info
+
+PORT_HELP = "Serial port: /dev/ttyUSB0, sim://NAME?seed=N (simulated board), loop://, or replay://FILE."
+BAUD_HELP = "UART baud rate of the board (the firmware's build setting)."
+
+
+@app.command()
+def ports(
+    probe: bool = typer.Option(True, help="Ask each board for INFO (pad id, firmware, board serial)."),
+    all_ports: bool = typer.Option(False, "--all", help="List every serial port, not only Nano USB adapters."),
+    baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON for scripts."),
+) -> None:
+    """List attached reading boards by USB serial number and their INFO reply.
+
+    Use the USB serial number or the pad id to tell the four fingers apart instead of
+    udev symlinks. Simulated boards (sim://) are not attached hardware and are not listed.
+    """
+    entries = list_boards(probe, baud, all_ports)
+    if as_json:
+        print_json([e.as_dict() for e in entries])
+        return
+    if not entries:
+        console.print("no reading boards found (CH340/FT232R/16U2 adapters). Plug one in, or try --all; "
+                      "without hardware use --port sim://pad3")
+        return
+    t = Table("device", "USB serial", "adapter", "pad id", "firmware", "board serial", "status")
+    for e in entries:
+        i = e.info or {}
+        t.add_row(e.device, e.usb_serial or "-", e.adapter, i.get("pad_id", "-"), i.get("firmware", "-"),
+                  str(i.get("serial", "-")), "ok" if e.info else (e.error or "not probed"))
+    console.print(t)
+
+
+@app.command()
+def info(
+    port: str = typer.Option(..., "--port", "-p", help=PORT_HELP),
+    baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON for scripts."),
+) -> None:
+    """Ask one board for its INFO: firmware version, board serial, pad id and geometry (EEPROM), mode."""
+    reply = query_info(port, baud).as_dict()
+    if as_json:
+        print_json(reply)
+        return
+    t = Table("field", "value", title=f"INFO from {port}")
+    for k, v in reply.items():
+        t.add_row(k, str(v))
+    console.print(t)
+
+
+def _mode(value: str | None) -> P.Mode | None:
+    if value is None:
+        return None
+    try:
+        return P.Mode[value.upper()]
+    except KeyError:
+        fail(f"--mode must be fast or precise, not {value!r}")
+
+
+@app.command()
+def record(
+    port: list[str] = typer.Option(..., "--port", "-p", help=PORT_HELP + " Repeat for several boards."),
+    seconds: float = typer.Option(10.0, "--seconds", "-s", min=0.01, help="How long to record."),
+    out: Path = typer.Option(..., "--out", "-o", help="Recording file to create (.vtrec)."),
+    baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
+    mode: str = typer.Option(None, help="Set the scan mode first: fast (1 MHz ADC) or precise (250 kHz)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary for scripts."),
+) -> None:
+    """Record the raw byte stream of one or more boards, with host timestamps.
+
+    The file is append-only and flushed as it grows: if the process is killed, every
+    frame up to the last flush survives. Replay it with `vitac-hw replay FILE`.
+    """
+    scan_mode = _mode(mode)
+    streams = [{"id": i, "port": p, "baud": baud} for i, p in enumerate(port)]
+    writer = RecordingWriter(out, streams, {"argv": ["record", *port], "seconds": seconds}, overwrite=force)
+    multi = MultiStream(list(port), baud, writer, scan_mode)
+    counts = [0] * len(port)
+    interrupted = False
+    try:
+        multi.start()
+        writer.write_event({"type": "info", "boards": [s.info.as_dict() if s.info else None for s in multi.streams]},
+                           time.time())
+        t_end = time.monotonic() + seconds
+        with Progress(TextColumn("[bold]recording"), BarColumn(), TextColumn("{task.fields[frames]} frames"),
+                      TimeRemainingColumn(), console=console, transient=True, disable=as_json) as bar:
+            task = bar.add_task("rec", total=seconds, frames=0)
+            for tf in multi.frames(timeout=0.1):
+                counts[tf.stream] += 1
+                now = time.monotonic()
+                bar.update(task, completed=min(seconds, seconds - (t_end - now)), frames=sum(counts))
+                if now >= t_end:
+                    break
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        multi.stop()
+        writer.close()
+    counts = [s.decoder.counters.frames for s in multi.streams]  # every frame that reached the file
+    summary = {"out": str(out), "frames": sum(counts), "per_stream": counts,
+               "reconnects": [s.reconnects for s in multi.streams], "interrupted": interrupted}
+    if as_json:
+        print_json(summary)
+    else:
+        console.print(f"recorded {sum(counts)} frames from {len(port)} board(s) to {out}")
+    if interrupted:
+        raise typer.Exit(130)
+
+
+def replay_summary(rec: Recording) -> dict:
+    """The `replay --json` contract: totals over all streams, plus one entry per stream."""
+    per = []
+    for sid in rec.stream_ids():
+        d = rec.decode(sid)
+        rows, cols = (0, 0) if d.batch is None else d.batch.samples.shape[1:]
+        t = d.board_seconds()
+        per.append({"stream": sid, "frames": d.frames, "crc_errors": d.counters.crc_errors,
+                    "dropped": d.counters.dropped, "garbage_bytes": d.counters.garbage_bytes,
+                    "resets": d.counters.resets, "rows": int(rows), "cols": int(cols), "fps": round(d.fps(), 3),
+                    "duration_s": float(t[-1] - t[0]) if t.size > 1 else 0.0})
+    first = per[0] if per else {"rows": 0, "cols": 0, "fps": 0.0, "duration_s": 0.0}
+    return {
+        "frames": sum(p["frames"] for p in per), "crc_errors": sum(p["crc_errors"] for p in per),
+        "dropped": sum(p["dropped"] for p in per), "rows": first["rows"], "cols": first["cols"],
+        "fps": first["fps"], "duration_s": first["duration_s"],
+        "garbage_bytes": sum(p["garbage_bytes"] for p in per), "truncated": rec.truncated,
+        "tail_bytes": rec.tail_bytes, "events": len(rec.events()), "streams": per,
+    }
+
+
+@app.command()
+def replay(
+    file: Path = typer.Argument(..., help="A recording made by `vitac-hw record`."),
+    as_json: bool = typer.Option(False, "--json", help="Print the JSON summary (frames, crc_errors, dropped, ...)."),
+    export: Path = typer.Option(None, "--export", help="Also write the decoded frames to this .npz file."),
+) -> None:
+    """Decode a recording bit-exactly, as the live decoder did, and summarize it.
+
+    A recording cut short by a crash replays every frame up to its last flush; the
+    summary says `truncated` when a torn last record was ignored.
+    """
+    rec = Recording(file)
+    summary = replay_summary(rec)
+    if export is not None:
+        summary["export"] = str(export_npz([rec.decode(s) for s in rec.stream_ids()], export))
+    if as_json:
+        print_json(summary)
+        return
+    t = Table("stream", "frames", "rows x cols", "fps", "crc errors", "dropped", "garbage bytes", title=str(file))
+    for p in summary["streams"]:
+        t.add_row(str(p["stream"]), str(p["frames"]), f"{p['rows']} x {p['cols']}", f"{p['fps']:.1f}",
+                  str(p["crc_errors"]), str(p["dropped"]), str(p["garbage_bytes"]))
+    console.print(t)
+    if rec.truncated:
+        console.print(f"[yellow]the last {rec.tail_bytes} bytes were a torn record (killed mid-write) and were ignored")
+
+
+@app.command()
+def view(
+    port: list[str] = typer.Option(..., "--port", "-p", help=PORT_HELP + " Repeat for several pads."),
+    baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
+    seconds: float = typer.Option(None, help="Close after this many seconds (default: until the window closes)."),
+    save: Path = typer.Option(None, "--save", help="Headless: render for --seconds (default 2) and save a PNG."),
+    vmax: int = typer.Option(1023, help="Reading shown at full colour."),
+    as_json: bool = typer.Option(False, "--json", help="With --save: print frames shown and render rate."),
+) -> None:
+    """Live heat maps of one or more pads: the operator's feedback screen.
+
+    Rows are the driven threads, columns the sensed threads, seen from the contact side.
+    """
+    from vitac_hw.view import HeatmapView
+
+    if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        fail("no display available; run with --save snapshot.png for a headless snapshot")
+    with MultiStream(list(port), baud) as multi:
+        viewer = HeatmapView([s.info for s in multi.streams], port, vmax=vmax, interactive=save is None)
+        stats = viewer.run(multi, seconds if seconds is not None else (2.0 if save else None), save)
+    if as_json:
+        print_json(stats)
+    elif save is not None:
+        console.print(f"saved {save} ({stats['frames_shown']} updates at {stats['render_fps']:.0f} FPS)")
+
+
+@bench_app.command("decode")
+def bench_decode(
+    frames: int = typer.Option(20000, help="Frames in the synthetic stream."),
+    repeats: int = typer.Option(3, help="Best of this many runs."),
+    as_json: bool = typer.Option(True, "--json/--table", help="Print JSON (default)."),
+) -> None:
+    """Decoder throughput on one core, in MB/s of 16x16 10-bit stream (target >= 50 MB/s)."""
+    rng = np.random.default_rng(0)
+    block = b"".join(P.encode_frame(i, i * 3360, rng.integers(0, 1024, (16, 16))) for i in range(1000))
+    data = block * max(1, frames // 1000)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = decode_bytes(data)
+        best = min(best, time.perf_counter() - t0)
+    n = 0 if res.batch is None else len(res.batch)
+    link = 2_000_000 / 10
+    result = {"mb_per_s": len(data) / best / 1e6, "frames_per_s": n / best, "bytes": len(data), "frames": n,
+              "seconds": best, "x_2mbaud_link": len(data) / best / link, "target_mb_per_s": 50.0}
+    if as_json:
+        print_json(result)
+    else:
+        console.print(result)
+

@@ -1,0 +1,255 @@
+"""Recordings: an append-only, crash-safe capture of the raw byte streams, with host timestamps.
+
+Why raw bytes and not decoded frames: a recording replays bit-exactly through the same
+decoder as a live board, so decoder fixes and calibration changes apply to old data,
+and a corrupted byte on the wire stays visible instead of being silently cleaned.
+
+Layout (docs/recording.md):
+
+    magic    8 bytes  b"VTHWREC1"
+    hlen     u32      length of the JSON header
+    header   hlen     UTF-8 JSON: format, version, created, streams [...], meta {...}
+    records  ...      each: kind u8, stream u8, length u32, host_time f64, crc32 u32, data
+
+Each record is written with one ``write`` and flushed, so a process killed with SIGKILL
+leaves every record up to the last flush intact; a torn last record is detected by its
+length or CRC and ignored on read.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from enum import IntEnum
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from vitac_hw.codec import Counters, Decoder, FrameBatch, concat_batches
+from vitac_hw.errors import UserError
+
+MAGIC = b"VTHWREC1"
+FORMAT_VERSION = 1
+RECORD = struct.Struct("<BBIdI")
+MAX_RECORD = 1 << 24
+MAX_HEADER = 1 << 20
+
+
+class Kind(IntEnum):
+    RX = 0      # bytes from a board
+    TX = 1      # bytes sent to a board
+    EVENT = 2   # a JSON object: gripper pose, joint state, annotation...
+
+
+class RecordingWriter:
+    """Append records to a new recording file; every record is flushed as it is written."""
+
+    def __init__(self, path: str | Path, streams: list[dict[str, Any]], meta: dict[str, Any] | None = None,
+                 overwrite: bool = False) -> None:
+        self.path = Path(path)
+        mode = "wb" if overwrite else "xb"
+        try:
+            self._f: BinaryIO = open(self.path, mode)  # noqa: SIM115 - closed in close()
+        except FileExistsError:
+            raise UserError(f"{self.path} exists; choose another --out or pass --force to overwrite it") from None
+        except OSError as exc:
+            raise UserError(f"cannot create {self.path}: {exc.strerror or exc}") from None
+        header = {
+            "format": "vitac-hw-recording", "version": FORMAT_VERSION,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            "streams": streams, "meta": meta or {},
+        }
+        blob = json.dumps(header).encode()
+        self._f.write(MAGIC + struct.pack("<I", len(blob)) + blob)
+        self._f.flush()
+        self.records = 0
+
+    def write(self, kind: Kind, stream: int, data: bytes, host_time: float) -> None:
+        if not data:
+            return
+        self._f.write(RECORD.pack(int(kind), stream, len(data), host_time, zlib.crc32(data)) + data)
+        self._f.flush()
+        self.records += 1
+
+    def write_event(self, event: dict[str, Any], host_time: float) -> None:
+        """Store a side-channel observation, e.g. ``{"type": "gripper", "ee_pose": [...], "opening_mm": 40}``."""
+        if "type" not in event:
+            raise ValueError("an event needs a 'type' key")
+        self.write(Kind.EVENT, 0, json.dumps(event).encode(), host_time)
+
+    def close(self, sync: bool = True) -> None:
+        if self._f.closed:
+            return
+        self._f.flush()
+        if sync:
+            os.fsync(self._f.fileno())
+        self._f.close()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class Record:
+    kind: Kind
+    stream: int
+    host_time: float
+    data: bytes
+
+
+@dataclass
+class DecodedStream:
+    """One board's frames from a recording, with the host time at which each frame arrived."""
+
+    stream: int
+    batch: FrameBatch | None
+    host_time: np.ndarray
+    counters: Counters
+    replies: list = field(default_factory=list)
+
+    @property
+    def frames(self) -> int:
+        return 0 if self.batch is None else len(self.batch)
+
+    def board_seconds(self) -> np.ndarray:
+        """Board timestamps unwrapped (the u32 microsecond counter wraps every 71.6 min), in seconds."""
+        if self.batch is None:
+            return np.zeros(0)
+        return unwrap_us(self.batch.board_us) * 1e-6
+
+    def fps(self) -> float:
+        t = self.board_seconds()
+        if t.size < 2 or t[-1] <= t[0]:
+            return 0.0
+        return float((t.size - 1) / (t[-1] - t[0]))
+
+
+def unwrap_us(board_us: np.ndarray) -> np.ndarray:
+    """Unwrap a u32 microsecond counter into a monotonic int64."""
+    t = np.asarray(board_us, np.int64)
+    if t.size == 0:
+        return t
+    steps = np.diff(t)
+    wraps = np.concatenate([[0], np.cumsum(steps < -(1 << 31))])
+    return t + wraps * (1 << 32)
+
+
+class Recording:
+    """A recording opened for reading. Malformed files fail with a one-line ``UserError``."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            self._data = self.path.read_bytes()
+        except OSError as exc:
+            raise UserError(f"cannot read {self.path}: {exc.strerror or exc}") from None
+        if self._data[:8] != MAGIC:
+            raise UserError(f"{self.path} is not a vitac-hw recording (bad magic); make one with `vitac-hw record`")
+        if len(self._data) < 12:
+            raise UserError(f"{self.path} is truncated inside its header; it holds no data")
+        (hlen,) = struct.unpack_from("<I", self._data, 8)
+        if hlen > MAX_HEADER or 12 + hlen > len(self._data):
+            raise UserError(f"{self.path} is truncated inside its header; it holds no data")
+        try:
+            self.header: dict[str, Any] = json.loads(self._data[12:12 + hlen])
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise UserError(f"{self.path}: the recording header is not valid JSON") from None
+        if not isinstance(self.header, dict) or self.header.get("version") != FORMAT_VERSION:
+            raise UserError(f"{self.path}: unsupported recording version {self.header.get('version')!r}")
+        self._start = 12 + hlen
+        self.truncated = False
+        self.tail_bytes = 0
+        self._records = list(self._scan())
+
+    @property
+    def streams(self) -> list[dict[str, Any]]:
+        return list(self.header.get("streams", []))
+
+    def _scan(self) -> Iterator[Record]:
+        data, pos, n = self._data, self._start, len(self._data)
+        while pos < n:
+            if n - pos < RECORD.size:
+                break
+            kind, stream, length, host_time, crc = RECORD.unpack_from(data, pos)
+            end = pos + RECORD.size + length
+            if kind not in Kind._value2member_map_ or length > MAX_RECORD or end > n:
+                break
+            payload = data[pos + RECORD.size:end]
+            if zlib.crc32(payload) != crc:
+                break
+            yield Record(Kind(kind), stream, host_time, payload)
+            pos = end
+        if pos < n:
+            self.truncated = True
+            self.tail_bytes = n - pos
+
+    def records(self, kind: Kind | None = None, stream: int | None = None) -> list[Record]:
+        return [r for r in self._records if (kind is None or r.kind == kind) and (stream is None or r.stream == stream)]
+
+    def raw_bytes(self, stream: int = 0) -> bytes:
+        """Everything board ``stream`` sent, concatenated: what `replay://` serves."""
+        return b"".join(r.data for r in self.records(Kind.RX, stream))
+
+    def events(self, type_: str | None = None) -> list[tuple[float, dict[str, Any]]]:
+        out = []
+        for r in self.records(Kind.EVENT):
+            try:
+                ev = json.loads(r.data)
+            except (UnicodeDecodeError, json.JSONDecodeError):
+                continue
+            if isinstance(ev, dict) and (type_ is None or ev.get("type") == type_):
+                out.append((r.host_time, ev))
+        return out
+
+    def stream_ids(self) -> list[int]:
+        ids = {int(s.get("id", i)) for i, s in enumerate(self.streams)}
+        ids |= {r.stream for r in self.records(Kind.RX)}
+        return sorted(ids)
+
+    def decode(self, stream: int = 0) -> DecodedStream:
+        """Decode one board's bytes chunk by chunk, as they arrived live."""
+        dec = Decoder()
+        batches: list[FrameBatch] = []
+        times: list[np.ndarray] = []
+        replies: list = []
+        rx = self.records(Kind.RX, stream)
+        for i, r in enumerate(rx):
+            bs, others = dec.feed_batches(r.data, final=i == len(rx) - 1)
+            batches += bs
+            times += [np.full(len(b), r.host_time) for b in bs]
+            replies += others
+        batch, _ = concat_batches(batches)
+        host = np.concatenate(times)[: 0 if batch is None else len(batch)] if times else np.zeros(0)
+        return DecodedStream(stream, batch, host, dec.counters, replies)
+
+
+def export_npz(decoded: list[DecodedStream], path: str | Path) -> Path:
+    """Write decoded frames to an .npz (numpy's documented zip-of-.npy format, no pickle).
+
+    Keys per stream k: ``s{k}_samples`` (n, rows, cols) uint16 ADC counts, ``s{k}_seq``,
+    ``s{k}_board_s`` (unwrapped board time), ``s{k}_host_time`` (host UNIX time).
+    """
+    arrays: dict[str, np.ndarray] = {}
+    for d in decoded:
+        if d.batch is None:
+            continue
+        k = d.stream
+        arrays[f"s{k}_samples"] = d.batch.samples
+        arrays[f"s{k}_seq"] = d.batch.seq
+        arrays[f"s{k}_board_s"] = d.board_seconds()
+        arrays[f"s{k}_host_time"] = d.host_time
+    out = Path(path)
+    try:
+        np.savez_compressed(out, **arrays)
+    except OSError as exc:
+        raise UserError(f"cannot write {out}: {exc.strerror or exc}") from None
+    return out

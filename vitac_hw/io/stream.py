@@ -1,0 +1,276 @@
+"""Background readers: one thread per board, blocking reads with timeouts, reconnect on unplug.
+
+Why a thread per board: pyserial reads block in the OS, so a reader that waits with a
+timeout costs no CPU, and one slow or unplugged board never stalls the others. Frames
+are stamped with host time when they complete and handed over through a bounded queue
+(oldest dropped first, and counted) so a slow consumer cannot exhaust memory.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import serial
+
+import vitac_hw  # noqa: F401  (registers sim:// and replay://)
+from vitac_hw import protocol as P
+from vitac_hw.codec import Ack, Decoder, ErrorReply
+from vitac_hw.errors import UserError
+from vitac_hw.io.recording import Kind, RecordingWriter
+
+DEFAULT_BAUD = 2_000_000
+READ_TIMEOUT_S = 0.05
+RECONNECT_S = 0.5
+
+
+def open_port(url: str, baud: int = DEFAULT_BAUD, timeout: float = READ_TIMEOUT_S) -> serial.SerialBase:
+    """Open a real port, ``sim://``, ``loop://`` or ``replay://`` the same way; errors become UserError."""
+    try:
+        return serial.serial_for_url(url, baudrate=baud, timeout=timeout, write_timeout=1.0)
+    except ValueError as exc:
+        raise UserError(f"cannot open {url!r}: {exc}. Use a device path (/dev/ttyUSB0), sim://NAME, "
+                        "loop:// or replay://FILE") from None
+    except serial.SerialException as exc:
+        msg = str(exc)
+        if "No such file" in msg or "could not open port" in msg:
+            raise UserError(f"cannot open {url}: no such device. Is the board plugged in? "
+                            "`vitac-hw ports` lists attached boards") from None
+        if "Permission denied" in msg:
+            raise UserError(f"cannot open {url}: permission denied. Add yourself to the dialout group "
+                            "(sudo usermod -aG dialout $USER) and log in again") from None
+        raise UserError(f"cannot open {url}: {msg}") from None
+
+
+def request(port: serial.SerialBase, command: bytes, want: type, timeout: float = 1.0,
+            decoder: Decoder | None = None) -> P.Info | Ack | ErrorReply:
+    """Send a command and wait for its reply (frames arriving meanwhile are discarded)."""
+    dec = decoder or Decoder()
+    port.write(command)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for msg in dec.feed(port.read(max(1, port.in_waiting or 64))):
+            if isinstance(msg, want | ErrorReply):
+                return msg
+    raise UserError(f"no reply from {port.port} within {timeout:.1f} s: is it a vitac-hw board running protocol "
+                    f"v{P.VERSION} firmware, and is the baud rate right (--baud, default {DEFAULT_BAUD})?")
+
+
+def query_info(url: str, baud: int = DEFAULT_BAUD, timeout: float = 1.5) -> P.Info:
+    """Open a port, ask for INFO, close it."""
+    port = open_port(url, baud)
+    try:
+        reply = request(port, P.cmd_info(), P.Info, timeout)
+    finally:
+        port.close()
+    if isinstance(reply, ErrorReply):
+        raise UserError(f"{url} answered INFO with error code {reply.code}")
+    return reply
+
+
+@dataclass(frozen=True)
+class TimedFrame:
+    """A frame with where and when it arrived: stream index, host time (UNIX s), board time (s, unwrapped)."""
+
+    stream: int
+    host_time: float
+    board_time: float
+    frame: P.Frame
+
+    @property
+    def samples(self) -> np.ndarray:
+        return self.frame.samples
+
+
+class BoardStream:
+    """Reads one board in a background thread; survives unplug/replug by reopening the port."""
+
+    def __init__(self, url: str, baud: int = DEFAULT_BAUD, stream_id: int = 0,
+                 recorder: RecordingWriter | None = None, mode: P.Mode | None = None,
+                 queue_size: int = 4096, reconnect: bool = True) -> None:
+        self.url, self.baud, self.stream_id = url, baud, stream_id
+        self.recorder = recorder
+        self.mode = mode
+        self.reconnect = reconnect
+        self.queue: queue.Queue[TimedFrame] = queue.Queue(queue_size)
+        self.decoder = Decoder()
+        self.info: P.Info | None = None
+        self.overflow = 0
+        self.reconnects = 0
+        self.error: str | None = None
+        self.connected = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"vitac-hw:{url}", daemon=True)
+        self._wrap = 0
+        self._last_us: int | None = None
+        self._lock = threading.Lock()
+        self._stop_acked = False
+
+    def start(self, wait: float = 3.0) -> BoardStream:
+        """Open the port (the first time in the caller's thread, so errors surface here) and start."""
+        self._port = open_port(self.url, self.baud)
+        self._handshake()
+        self._thread.start()
+        return self
+
+    def _write(self, data: bytes) -> None:
+        self._port.write(data)
+        if self.recorder is not None:
+            with self._lock:
+                self.recorder.write(Kind.TX, self.stream_id, data, time.time())
+
+    def _handshake(self, timeout: float = 1.5) -> None:
+        """Ask for INFO, set the mode, start streaming. A recording (replay://) takes no commands."""
+        if self.url.startswith("replay://"):
+            self.connected.set()
+            return
+        self.info = None
+        self._write(P.cmd_info())
+        deadline = time.monotonic() + timeout
+        while self.info is None and time.monotonic() < deadline:
+            data = self._port.read(max(1, self._port.in_waiting or 64))
+            if data:
+                self._ingest(data, time.time())
+        if self.info is None:
+            self._port.close()
+            raise UserError(f"no INFO reply from {self.url} within {timeout:.1f} s: is it a vitac-hw board with "
+                            f"protocol v{P.VERSION} firmware (`vitac-hw firmware flash`), at the right baud rate "
+                            f"(--baud, now {self.baud})?")
+        if self.mode is not None:
+            self._write(P.cmd_set_mode(self.mode))
+        self._write(P.cmd_start())
+        self.connected.set()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._port.read(4096)
+            except (serial.SerialException, OSError) as exc:
+                self.connected.clear()
+                self.error = str(exc)
+                if not self.reconnect or not self._reopen():
+                    return
+                continue
+            if data:
+                self._ingest(data, time.time())
+        self._finish()
+
+    def _finish(self, timeout: float = 0.3) -> None:
+        """Send STOP and keep reading until its ACK, so a recording ends on a message boundary."""
+        try:
+            self._write(P.cmd_stop())
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not self._stop_acked:
+                data = self._port.read(4096)
+                if data:
+                    self._ingest(data, time.time())
+        except (serial.SerialException, OSError):
+            pass
+        self._port.close()
+
+    def _reopen(self) -> bool:
+        try:
+            self._port.close()
+        except (serial.SerialException, OSError):
+            pass
+        while not self._stop.wait(RECONNECT_S):
+            try:
+                self._port = open_port(self.url, self.baud)
+                self.decoder.discard_pending()
+                self._handshake()
+            except UserError:
+                continue
+            self.reconnects += 1
+            self.error = None
+            return True
+        return False
+
+    def _ingest(self, data: bytes, host_time: float) -> None:
+        if self.recorder is not None:
+            with self._lock:
+                self.recorder.write(Kind.RX, self.stream_id, data, host_time)
+        for msg in self.decoder.feed(data):
+            if isinstance(msg, P.Frame):
+                self._put(TimedFrame(self.stream_id, host_time, self._board_time(msg.board_us), msg))
+            elif isinstance(msg, P.Info):
+                self.info = msg
+            elif isinstance(msg, Ack) and msg.cmd_type == P.MsgType.STOP:
+                self._stop_acked = True
+
+    def _board_time(self, us: int) -> float:
+        if self._last_us is not None and us < self._last_us - (1 << 31):
+            self._wrap += 1
+        self._last_us = us
+        return (us + self._wrap * (1 << 32)) * 1e-6
+
+    def _put(self, tf: TimedFrame) -> None:
+        while True:
+            try:
+                self.queue.put_nowait(tf)
+                return
+            except queue.Full:
+                try:
+                    self.queue.get_nowait()
+                    self.overflow += 1
+                except queue.Empty:
+                    pass
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+
+class MultiStream:
+    """Several boards at once; iterate frames from all of them as they arrive."""
+
+    def __init__(self, urls: list[str], baud: int = DEFAULT_BAUD, recorder: RecordingWriter | None = None,
+                 mode: P.Mode | None = None) -> None:
+        self.streams = [BoardStream(u, baud, i, recorder, mode) for i, u in enumerate(urls)]
+
+    def start(self) -> MultiStream:
+        started: list[BoardStream] = []
+        try:
+            for s in self.streams:
+                started.append(s.start())
+        except UserError:
+            for s in started:
+                s.stop()
+            raise
+        return self
+
+    def frames(self, timeout: float = 1.0) -> Iterator[TimedFrame]:
+        """Yield frames from every board until ``stop``; a board silent for ``timeout`` yields nothing."""
+        while any(s.alive for s in self.streams):
+            got = False
+            for s in self.streams:
+                try:
+                    while True:
+                        yield s.queue.get_nowait()
+                        got = True
+                except queue.Empty:
+                    pass
+            if not got:
+                first = self.streams[0]
+                try:
+                    yield first.queue.get(timeout=min(timeout, 0.02))
+                except queue.Empty:
+                    pass
+
+    def stop(self) -> None:
+        for s in self.streams:
+            s.stop()
+
+    def __enter__(self) -> MultiStream:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

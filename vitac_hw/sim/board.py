@@ -1,0 +1,125 @@
+"""A pure-Python reading board that speaks protocol v1, driven by a simulated rig.
+
+It produces exactly the bytes the firmware would (same encoder, same timing model
+within the firmware's measured rates), parses host commands with the same scanner the
+host uses, and answers ACK / INFO / ERROR as docs/protocol.md says. The simavr board in
+firmware/sim runs the real firmware; a conformance test keeps the two in agreement.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+from vitac_hw import protocol as P
+from vitac_hw.codec import Scanner
+from vitac_hw.pad.physics import adc_code
+from vitac_hw.protocol import ErrorCode, Mode, MsgType
+from vitac_hw.sim.rig import SimRig
+
+FIRMWARE_VERSION = (0, 1, 0)
+ADC_CLOCK_HZ = {Mode.FAST: 1_000_000, Mode.PRECISE: 250_000}
+ADC_CLOCKS_PER_CONVERSION = 13
+ROW_SWITCH_S = 2e-6          # shifting the next row into the 74HC595 chain (SPI at 8 MHz)
+ALL_TYPES: dict[int, int | None] = {t: None for t in range(256)}
+
+
+def scan_period_s(rows: int, cols: int, mode: Mode) -> float:
+    """Time to convert every unit once: 13 ADC clocks each, plus the row switches."""
+    return rows * cols * ADC_CLOCKS_PER_CONVERSION / ADC_CLOCK_HZ[mode] + rows * ROW_SWITCH_S
+
+
+class SimBoard:
+    """Protocol state machine of one board; ``advance_to(t)`` emits the frames due by rig time ``t``."""
+
+    def __init__(self, rig: SimRig, baud: int = 2_000_000, noise: bool = True) -> None:
+        self.rig = rig
+        self.baud = baud
+        self.noise = noise
+        d = rig.design
+        self.serial = zlib.crc32(rig.name.encode()) ^ (rig.seed & 0xFFFF)
+        self.pad_id = rig.name[: P.PAD_ID_SIZE]
+        self.rows, self.cols = d.rows, d.cols
+        self.out = bytearray()
+        self._commands = Scanner(ALL_TYPES)
+        self.reset()
+
+    def reset(self) -> None:
+        """Power-on state: stopped, fast mode, free-running, sequence number 0."""
+        self.streaming = False
+        self.mode = Mode.FAST
+        self.period_us = 0
+        self.seq = 0
+        self.out.clear()
+        self._next_frame_t = 0.0
+
+    def frame_period_s(self) -> float:
+        scan = scan_period_s(self.rows, self.cols, self.mode)
+        wire = P.frame_size(self.rows, self.cols) * 10 / self.baud
+        return max(scan, wire, self.period_us * 1e-6)
+
+    def next_event_time(self) -> float | None:
+        """Rig time at which the next frame completes (None when stopped)."""
+        return self._next_frame_t + self.frame_period_s() if self.streaming else None
+
+    def advance_to(self, t: float) -> None:
+        """Append every frame that completes by ``t``."""
+        while self.streaming and self._next_frame_t + self.frame_period_s() <= t:
+            start = self._next_frame_t
+            self.out += self._frame_bytes(start)
+            self._next_frame_t = start + self.frame_period_s()
+
+    def _frame_bytes(self, t: float) -> bytes:
+        rig = self.rig
+        with rig.lock:
+            forces = rig.forces(t)
+            v = rig.model.voltages(forces, t)
+            mode = "precise" if self.mode == Mode.PRECISE else "fast"
+            counts = rig.model.digitize(v, t, mode) if self.noise else adc_code(v)
+        flags = P.FLAG_PRECISE if self.mode == Mode.PRECISE else 0
+        frame = P.encode_frame(self.seq, int(t * 1e6), counts, 10, flags)
+        self.seq = (self.seq + 1) & 0xFFFF
+        return frame
+
+    def receive(self, data: bytes, t: float) -> None:
+        """Bytes from the host; every complete command gets its reply appended to ``out``."""
+        before = self._commands.counters.crc_errors
+        messages = self._commands.scan(data)
+        for _ in range(self._commands.counters.crc_errors - before):
+            self.out += P.reply_error(0, ErrorCode.BAD_CRC)
+        for typ, payload in messages:
+            self.out += self._handle(typ, payload, t)
+
+    def info(self) -> P.Info:
+        return P.Info(FIRMWARE_VERSION, P.VERSION, self.serial, self.pad_id, self.rows, self.cols, 10,
+                      self.mode, self.period_us, self.baud, self.streaming)
+
+    def _handle(self, typ: int, payload: bytes, t: float) -> bytes:
+        want = P.COMMAND_PAYLOAD_SIZES.get(typ)
+        if want is None:
+            return P.reply_error(typ, ErrorCode.UNKNOWN_TYPE)
+        if len(payload) != want:
+            return P.reply_error(typ, ErrorCode.BAD_LENGTH)
+        if typ == MsgType.START:
+            if not self.streaming:
+                self.streaming = True
+                self._next_frame_t = t
+            return P.reply_ack(typ)
+        if typ == MsgType.STOP:
+            self.streaming = False
+            return P.reply_ack(typ)
+        if typ == MsgType.INFO_REQUEST:
+            return P.encode_message(MsgType.INFO, self.info().to_payload())
+        if typ == MsgType.SET_MODE:
+            mode, period = struct.unpack("<BI", payload)
+            if mode not in (0, 1):
+                return P.reply_error(typ, ErrorCode.BAD_VALUE)
+            self.mode, self.period_us = Mode(mode), period
+            return P.reply_ack(typ)
+        serial, pad_raw, rows, cols = struct.unpack("<I16sBB", payload)
+        pad_id = pad_raw.split(b"\0", 1)[0]
+        # The simulated pad has a fixed number of threads, so only its own geometry is accepted.
+        if (rows, cols) != (self.rows, self.cols) or not pad_id.isascii():
+            return P.reply_error(typ, ErrorCode.BAD_VALUE)
+        self.serial, self.pad_id = serial, pad_id.decode("ascii")
+        return P.reply_ack(typ)

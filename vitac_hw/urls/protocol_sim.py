@@ -1,0 +1,198 @@
+"""``sim://NAME?seed=N...``: a simulated reading board (or ``sim://gauge``) as a pyserial port.
+
+Every command that takes ``--port`` works on it unchanged. Options:
+
+- board: ``seed`` (fixes every hidden pad parameter), ``clock=realtime|virtual``,
+  ``dead=0|1`` (force dead lines off or on; default: the seed decides), ``scene=demo|idle``,
+  ``rows``/``cols``, ``baud`` (the board's UART rate, default 2000000; opening the port at
+  another rate yields garbage, as on real hardware), ``noise=0`` (noise-free readings),
+  ``unplug_after=S&unplug_for=D`` (the USB cable is pulled S s after opening, for D s).
+- gauge: ``sim://gauge?rig=NAME&proto=mark10|imada`` reads the indenter force of rig NAME.
+
+Opening a board port resets the board, as the Nano's DTR auto-reset does.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+import urllib.parse
+
+import numpy as np
+from serial.serialutil import PortNotOpenError, SerialBase, SerialException
+
+from vitac_hw.sim.board import SimBoard
+from vitac_hw.sim.gauge import SimGauge
+from vitac_hw.sim.rig import SimRig, find_rig, get_rig
+
+NAME_RE = re.compile(r"^[A-Za-z0-9_-]{1,16}$")
+BOARD_OPTIONS = {"seed", "clock", "dead", "scene", "rows", "cols", "baud", "noise", "unplug_after", "unplug_for"}
+GAUGE_OPTIONS = {"rig", "proto", "seed"}
+_UNPLUG: dict[str, tuple[float, float]] = {}  # rig name -> rig-time window when the cable is out
+
+
+def _int(opts: dict[str, str], key: str, default: int) -> int:
+    try:
+        return int(opts.get(key, default))
+    except ValueError:
+        raise SerialException(f"sim:// option {key} must be an integer, got {opts[key]!r}") from None
+
+
+def _float(opts: dict[str, str], key: str) -> float | None:
+    if key not in opts:
+        return None
+    try:
+        return float(opts[key])
+    except ValueError:
+        raise SerialException(f"sim:// option {key} must be a number, got {opts[key]!r}") from None
+
+
+class Serial(SerialBase):
+    """pyserial port backed by a simulated device; reads block on the device's schedule, never spin."""
+
+    def open(self) -> None:
+        if self._port is None:
+            raise SerialException("Port must be configured before it can be used.")
+        if self.is_open:
+            raise SerialException("Port is already open.")
+        self._rx = bytearray()
+        self._garble = np.random.default_rng(7)
+        self.from_url(self.port)
+        self._check_plugged(opening=True)
+        self.is_open = True
+
+    def from_url(self, url: str) -> None:
+        parts = urllib.parse.urlsplit(url)
+        if parts.scheme != "sim":
+            raise SerialException(f"expected a sim://NAME URL, got {url!r}")
+        name = parts.netloc or parts.path.lstrip("/")
+        if not NAME_RE.match(name):
+            raise SerialException(f"sim:// device name must be 1-16 letters, digits, '-' or '_', got {name!r}")
+        opts = {k: v[-1] for k, v in urllib.parse.parse_qs(parts.query, keep_blank_values=True).items()}
+        allowed = GAUGE_OPTIONS if name.startswith("gauge") else BOARD_OPTIONS
+        unknown = sorted(set(opts) - allowed)
+        if unknown:
+            raise SerialException(f"unknown sim:// option(s) {', '.join(unknown)}; "
+                                  f"allowed: {', '.join(sorted(allowed))}")
+        if name.startswith("gauge"):
+            rig = find_rig(opts.get("rig"))
+            if rig is None:
+                which = f"rig {opts['rig']!r}" if "rig" in opts else "a single simulated pad"
+                raise SerialException(f"sim gauge needs {which} to press on: open sim://PAD first "
+                                      "(or name it with ?rig=PAD)")
+            try:
+                self._dev = SimGauge(rig, opts.get("proto", "mark10"), _int(opts, "seed", 0))
+            except ValueError as exc:
+                raise SerialException(str(exc)) from None
+            self._rig: SimRig = rig
+            return
+        dead = opts.get("dead")
+        if dead not in (None, "0", "1"):
+            raise SerialException(f"sim:// option dead must be 0 or 1, got {dead!r}")
+        try:
+            rig = get_rig(name, _int(opts, "seed", 0), _int(opts, "rows", 0) or None, _int(opts, "cols", 0) or None,
+                          opts.get("clock", "realtime"), None if dead is None else dead == "1",
+                          opts.get("scene", "demo"))
+        except ValueError as exc:
+            raise SerialException(f"sim:// {exc}") from None
+        self._rig = rig
+        self._dev = SimBoard(rig, _int(opts, "baud", 2_000_000), noise=opts.get("noise", "1") != "0")
+        after, span = _float(opts, "unplug_after"), _float(opts, "unplug_for")
+        if after is not None and name not in _UNPLUG:
+            start = rig.clock.now() + after
+            _UNPLUG[name] = (start, start + (span if span is not None else 1.0))
+
+    # --- device plumbing ---------------------------------------------------------------
+
+    def _check_plugged(self, opening: bool = False) -> None:
+        window = _UNPLUG.get(self._rig.name) if isinstance(self._dev, SimBoard) else None
+        if window is None:
+            return
+        t = self._rig.clock.now()
+        if window[0] <= t < window[1]:
+            if opening:
+                raise SerialException(f"could not open port {self.port}: [Errno 2] No such file or directory")
+            raise SerialException("device reports readiness to read but returned no data "
+                                  "(device disconnected or multiple access on port?)")
+
+    def _baud_ok(self) -> bool:
+        return not isinstance(self._dev, SimBoard) or self._baudrate == self._dev.baud
+
+    def _pump(self) -> None:
+        dev = self._dev
+        if isinstance(dev, SimBoard):
+            dev.advance_to(self._rig.clock.now())
+        if dev.out:
+            data = bytes(dev.out)
+            dev.out.clear()
+            if not self._baud_ok():
+                data = self._garble.integers(0, 256, len(data), dtype=np.uint8).tobytes()
+            self._rx += data
+
+    def _next_event(self) -> float | None:
+        return self._dev.next_event_time() if isinstance(self._dev, SimBoard) else None
+
+    # --- pyserial API ------------------------------------------------------------------
+
+    @property
+    def in_waiting(self) -> int:
+        if not self.is_open:
+            raise PortNotOpenError()
+        self._check_plugged()
+        self._pump()
+        return len(self._rx)
+
+    def read(self, size: int = 1) -> bytes:
+        if not self.is_open:
+            raise PortNotOpenError()
+        clock = self._rig.clock
+        deadline = None if self._timeout is None else time.monotonic() + self._timeout
+        out = bytearray()
+        while True:
+            self._check_plugged()
+            self._pump()
+            take = min(size - len(out), len(self._rx))
+            out += self._rx[:take]
+            del self._rx[:take]
+            if len(out) >= size or self._timeout == 0:
+                break
+            nxt = self._next_event()
+            if clock.virtual:
+                if nxt is None:  # nothing will ever arrive: the wait itself passes in rig time
+                    clock.advance_to(clock.now() + (self._timeout or 0.0))
+                    break
+                clock.advance_to(nxt)
+                continue
+            now = time.monotonic()
+            remaining = None if deadline is None else deadline - now
+            if remaining is not None and remaining <= 0:
+                break
+            wait = 0.05 if nxt is None else max(nxt - clock.now(), 0.0005)
+            time.sleep(wait if remaining is None else min(wait, remaining))
+        return bytes(out)
+
+    def write(self, data: bytes) -> int:
+        if not self.is_open:
+            raise PortNotOpenError()
+        self._check_plugged()
+        data = bytes(data)
+        if self._baud_ok():
+            if isinstance(self._dev, SimBoard):
+                self._pump()
+                self._dev.receive(data, self._rig.clock.now())
+            else:
+                self._dev.receive(data)
+        return len(data)
+
+    def reset_input_buffer(self) -> None:
+        if not self.is_open:
+            raise PortNotOpenError()
+        self._pump()
+        self._rx.clear()
+
+    def reset_output_buffer(self) -> None:
+        if not self.is_open:
+            raise PortNotOpenError()
+
+    def _reconfigure_port(self) -> None:
+        """Settings are accepted; a board port opened at the wrong baud rate reads garbage."""

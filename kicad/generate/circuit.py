@@ -1,0 +1,174 @@
+"""The reading board's circuit as data: parts, their pins, and which net every pin is on.
+
+Both generators read this file: ``make_schematic.py`` draws the schematic and the
+project-local libraries from it, ``make_board.py`` places and routes the PCB from it.
+The committed KiCad files are the source of truth afterwards; this is how they were made.
+Pure Python (no KiCad import), so it runs under any interpreter.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+KICAD_DIR = Path(__file__).resolve().parent.parent
+PROJECT = "vitac-reading-board"
+LIB = "vitac"
+REVISION = "A"
+
+
+@dataclass(frozen=True)
+class Pin:
+    number: str
+    name: str
+    etype: str  # KiCad electrical type: input, output, bidirectional, passive, power_in, power_out
+    side: str  # "L" or "R" on the schematic symbol
+
+
+@dataclass
+class Part:
+    ref: str
+    symbol: str
+    value: str
+    footprint: str
+    mpn: str
+    manufacturer: str
+    unit_cost_usd: float
+    description: str
+    nets: dict[str, str] = field(default_factory=dict)  # pin number -> net name ("" = no connect)
+    bom_qty: int = 1  # units of the MPN per reference (the Nano socket is two 1x15 headers)
+
+
+def _nano_pins() -> list[Pin]:
+    """Arduino Nano header, numbered like the module: 1-15 down one side, 16-30 back up the other."""
+    left = ["D1/TX", "D0/RX", "~{RESET}", "GND", "D2", "D3", "D4", "D5", "D6", "D7", "D8", "D9", "D10", "D11", "D12"]
+    right = ["D13", "3V3", "AREF", "A0", "A1", "A2", "A3", "A4", "A5", "A6", "A7", "+5V", "~{RESET}", "GND", "VIN"]
+    types = {"GND": "passive", "3V3": "power_out", "+5V": "power_out", "VIN": "passive", "AREF": "passive",
+             "~{RESET}": "passive"}
+    pins = [Pin(str(i + 1), n, types.get(n, "bidirectional"), "L") for i, n in enumerate(left)]
+    pins += [Pin(str(i + 16), n, types.get(n, "bidirectional"), "R") for i, n in enumerate(right)]
+    # One GND pin drives the ground net for ERC (the Nano is the board's supply); the other is passive.
+    pins[28] = Pin("29", "GND", "power_out", "R")
+    return pins
+
+
+# 74HC595 (TI SN74HC595 datasheet, D package pinout)
+HC595_PINS = [
+    Pin("1", "QB", "output", "R"), Pin("2", "QC", "output", "R"), Pin("3", "QD", "output", "R"),
+    Pin("4", "QE", "output", "R"), Pin("5", "QF", "output", "R"), Pin("6", "QG", "output", "R"),
+    Pin("7", "QH", "output", "R"), Pin("8", "GND", "power_in", "L"), Pin("9", "QH'", "output", "R"),
+    Pin("10", "~{SRCLR}", "input", "L"), Pin("11", "SRCLK", "input", "L"), Pin("12", "RCLK", "input", "L"),
+    Pin("13", "~{OE}", "input", "L"), Pin("14", "SER", "input", "L"), Pin("15", "QA", "output", "R"),
+    Pin("16", "VCC", "power_in", "L"),
+]
+
+# CD74HC4067 (TI datasheet, DB/M package pinout)
+HC4067_PINS = [Pin("1", "COM", "passive", "L")]
+HC4067_PINS += [Pin(str(2 + k), f"I{7 - k}", "passive", "R") for k in range(8)]  # pins 2..9 = I7..I0
+HC4067_PINS += [Pin("10", "S0", "input", "L"), Pin("11", "S1", "input", "L"), Pin("12", "GND", "power_in", "L"),
+                Pin("13", "S3", "input", "L"), Pin("14", "S2", "input", "L"), Pin("15", "~{E}", "input", "L")]
+HC4067_PINS += [Pin(str(16 + k), f"I{15 - k}", "passive", "R") for k in range(8)]  # pins 16..23 = I15..I8
+HC4067_PINS += [Pin("24", "VCC", "power_in", "L")]
+
+FFC16_PINS = [Pin(str(k + 1), str(k + 1), "passive", "R") for k in range(16)]
+TWO_PIN = [Pin("1", "~", "passive", "L"), Pin("2", "~", "passive", "R")]
+LED_PINS = [Pin("1", "K", "passive", "R"), Pin("2", "A", "passive", "L")]
+
+SYMBOL_PINS: dict[str, list[Pin]] = {
+    "Arduino_Nano": _nano_pins(),
+    "74HC595": HC595_PINS,
+    "CD74HC4067": HC4067_PINS,
+    "FFC_16": FFC16_PINS,
+    "R": TWO_PIN,
+    "C": TWO_PIN,
+    "LED": LED_PINS,
+}
+
+SYMBOL_DESCRIPTIONS = {
+    "Arduino_Nano": "Arduino Nano (ATmega328P) on a 2x15 socket",
+    "74HC595": "8-bit serial-in, parallel-out shift register with output latch",
+    "CD74HC4067": "16-channel analog multiplexer/demultiplexer",
+    "FFC_16": "16-pin 0.5 mm FFC/FPC connector",
+    "R": "Resistor",
+    "C": "Capacitor",
+    "LED": "Light-emitting diode",
+}
+SYMBOL_REF_PREFIX = {"Arduino_Nano": "A", "74HC595": "U", "CD74HC4067": "U", "FFC_16": "J", "R": "R", "C": "C",
+                     "LED": "D"}
+
+
+def nano_pin_number(label: str) -> str:
+    """Header pin number of a Nano pin label such as "D11" or "A0" (labels as printed on the module)."""
+    for pin in SYMBOL_PINS["Arduino_Nano"]:
+        if pin.name == label or pin.name.split("/")[0] == label:
+            return pin.number
+    raise KeyError(label)
+
+
+def load_pinmap(path: Path | None = None) -> dict[str, dict]:
+    """The shared pin map (kicad/pinmap.toml): signal -> {nano, port, bit, net}."""
+    with open(path or KICAD_DIR / "pinmap.toml", "rb") as fh:
+        return tomllib.load(fh)["signals"]
+
+
+def r_ref_ohm() -> float:
+    """R_ref comes from the pad physics model, so the board and the simulated pad agree (one fact, one source)."""
+    import re
+
+    text = (KICAD_DIR.parent / "vitac_hw" / "pad" / "physics.py").read_text()
+    return float(re.search(r"^R_REF_OHM\s*=\s*([0-9_.]+)", text, re.M).group(1).replace("_", ""))
+
+
+def ohm_value(ohm: float) -> str:
+    return f"{ohm / 1000:g}k" if ohm >= 1000 else f"{ohm:g}"
+
+
+def parts() -> list[Part]:
+    """Every part on the board with its net connections (pin number -> net)."""
+    pm = load_pinmap()
+    nano = {nano_pin_number(sig["nano"]): sig["net"] for sig in pm.values()}
+    nano.update({"4": "GND", "29": "GND", "27": "+5V"})
+    a1 = Part("A1", "Arduino_Nano", "Arduino_Nano", "Arduino_Nano_Socket", "PPTC151LFBN-RC", "Sullins", 0.95,
+              "Socket for the Arduino Nano: two 1x15 2.54 mm female headers (the Nano itself is not in the cost)",
+              {p.number: nano.get(p.number, "") for p in SYMBOL_PINS["Arduino_Nano"]}, bom_qty=2)
+    regs = []
+    for i, ref in enumerate(["U1", "U2"]):
+        q = {"15": 0, "1": 1, "2": 2, "3": 3, "4": 4, "5": 5, "6": 6, "7": 7}
+        nets = {pin: f"ROW{8 * i + k}" for pin, k in q.items()}
+        nets.update({"8": "GND", "13": "GND", "16": "+5V", "10": "+5V",
+                     "11": pm["SR_CLOCK"]["net"], "12": pm["SR_LATCH"]["net"],
+                     "14": pm["SR_DATA"]["net"] if i == 0 else "SR_CHAIN", "9": "SR_CHAIN" if i == 0 else ""})
+        regs.append(Part(ref, "74HC595", "74HC595", "SOIC-16_3.9x9.9mm_P1.27mm", "SN74HC595DR",
+                         "Texas Instruments", 0.55, f"Row driver, rows {8 * i}-{8 * i + 7}", nets))
+    mux_nets = {p.number: f"COL{p.name[1:]}" for p in HC4067_PINS if p.name.startswith("I")}
+    mux_nets.update({"1": pm["ADC_SENSE"]["net"], "10": pm["MUX_S0"]["net"], "11": pm["MUX_S1"]["net"],
+                     "14": pm["MUX_S2"]["net"], "13": pm["MUX_S3"]["net"], "15": pm["MUX_EN"]["net"],
+                     "12": "GND", "24": "+5V"})
+    u3 = Part("U3", "CD74HC4067", "CD74HC4067", "SSOP-24_5.3x8.2mm_P0.65mm", "CD74HC4067SM96",
+              "Texas Instruments", 1.05, "Column sense mux to A0", mux_nets)
+    j1 = Part("J1", "FFC_16", "ROWS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
+              "Pad row threads (driven)", {str(k + 1): f"ROW{k}" for k in range(16)})
+    j2 = Part("J2", "FFC_16", "COLS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
+              "Pad column threads (sensed)", {str(k + 1): f"COL{k}" for k in range(16)})
+    r1 = Part("R1", "R", ohm_value(r_ref_ohm()), "R_0603_1608Metric", "RC0603FR-0710KL", "Yageo", 0.10,
+              "R_ref, sense pull-down on A0 (docs/board.md)", {"1": pm["ADC_SENSE"]["net"], "2": "GND"})
+    r2 = Part("R2", "R", "1k", "R_0603_1608Metric", "RC0603FR-071KL", "Yageo", 0.10, "Power LED current limit",
+              {"1": "+5V", "2": "LED_A"})
+    d1 = Part("D1", "LED", "green", "LED_0603_1608Metric", "LTST-C191KGKT", "Lite-On", 0.30, "Power LED",
+              {"2": "LED_A", "1": "GND"})
+    caps = [Part(f"C{k + 1}", "C", "100n", "C_0603_1608Metric", "CL10B104KB8NNNC", "Samsung", 0.10,
+                 f"Decoupling for U{k + 1}", {"1": "+5V", "2": "GND"}) for k in range(3)]
+    caps.append(Part("C4", "C", "10u", "C_0805_2012Metric", "CL21A106KAQNNNE", "Samsung", 0.15,
+                     "Bulk decoupling at the Nano 5V pin", {"1": "+5V", "2": "GND"}))
+    return [a1, *regs, u3, j1, j2, r1, r2, d1, *caps]
+
+
+def nets(all_parts: list[Part] | None = None) -> dict[str, list[tuple[str, str]]]:
+    """Net name -> [(ref, pin number)], only nets with at least one pin."""
+    out: dict[str, list[tuple[str, str]]] = {}
+    for part in all_parts or parts():
+        for pin, net in part.nets.items():
+            if net:
+                out.setdefault(net, []).append((part.ref, pin))
+    return out

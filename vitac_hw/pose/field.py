@@ -1,0 +1,193 @@
+"""A cached signed-distance grid of an object, looked up trilinearly for millions of points per second.
+
+The likelihood asks, for every particle and every contact, how far the contact is from the
+object surface. Transforming the object per particle and searching nearest points is ~1000x
+too slow; instead we bring the contacts into each particle's object frame and read a grid of
+distances built once from the mesh. Building takes seconds, so the grid is cached on disk,
+keyed by a hash of the mesh and the resolution.
+
+Building: distances come from a k-d tree over dense surface samples, made exact near the
+surface (where the likelihood lives) by closest points on the candidate triangles; the sign
+comes from counting ray crossings along each grid column, which needs a watertight mesh.
+Non-watertight meshes get an unsigned field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+FIELD_VERSION = 1
+DEFAULT_SPACING_MM = 0.5
+DEFAULT_MARGIN_MM = 10.0
+_EXACT_BAND_MM = 2.0
+_CANDIDATES = 8
+
+
+def cache_dir() -> Path:
+    """Where fields are cached: ``$VITAC_HW_CACHE`` or ``~/.cache/vitac-hw``."""
+    return Path(os.environ.get("VITAC_HW_CACHE") or Path.home() / ".cache" / "vitac-hw")
+
+
+@dataclass
+class DistanceField:
+    """Signed distance (mm, negative inside) on a regular grid; ``signed`` is False for open meshes."""
+
+    values: np.ndarray          # (nx, ny, nz) float32
+    origin: np.ndarray          # (3,) position of node (0, 0, 0)
+    spacing: float
+    signed: bool
+
+    def __post_init__(self) -> None:
+        self.values = np.ascontiguousarray(self.values, np.float32)
+        self.origin = np.asarray(self.origin, np.float32)
+        nx, ny, nz = self.values.shape
+        self._flat = self.values.ravel()
+        self._sx, self._sy = ny * nz, nz                    # strides of the flat grid
+        self._hi = np.array([nx - 1, ny - 1, nz - 1], np.float32)[:, None] - np.float32(1e-3)
+
+    def to_index(self, points: np.ndarray) -> np.ndarray:
+        """(3, P) float32 grid coordinates of (P, 3) object-frame points, the layout the lookups take."""
+        p = np.asarray(points, np.float32).reshape(-1, 3)
+        return np.ascontiguousarray(((p - self.origin) / np.float32(self.spacing)).T)
+
+    def trilinear(self, g: np.ndarray) -> np.ndarray:
+        """Distance at (3, P) grid coordinates, trilinear; points beyond the grid read its border.
+
+        Hand-written with ``np.take`` on the flat grid: measured ~1.7x faster than
+        ``scipy.ndimage.map_coordinates(order=1)`` here (docs/pose.md).
+        """
+        g = np.clip(g, 0.0, self._hi)
+        i = g.astype(np.int32)
+        fx, fy, fz = g - i
+        base = i[0] * self._sx
+        base += i[1] * self._sy
+        base += i[2]
+        flat, sx, sy = self._flat, self._sx, self._sy
+        out = []
+        for b in (base, base + sx):                          # the two x faces of the cell
+            c0, c1 = np.take(flat, b), np.take(flat, b + 1)
+            a0 = c0 + fz * (c1 - c0)
+            c0, c1 = np.take(flat, b + sy), np.take(flat, b + sy + 1)
+            a1 = c0 + fz * (c1 - c0)
+            out.append(a0 + fy * (a1 - a0))
+        return out[0] + fx * (out[1] - out[0])
+
+    def nearest(self, g: np.ndarray) -> np.ndarray:
+        """Distance at the nearest node: ~6x cheaper, good enough for the coarse free-space checks."""
+        i = np.rint(np.clip(g, 0.0, self._hi)).astype(np.int32)
+        return np.take(self._flat, i[0] * self._sx + i[1] * self._sy + i[2])
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Trilinear distance at (..., 3) object-frame points (beyond the grid: the border value)."""
+        p = np.asarray(points)
+        return self.trilinear(self.to_index(p)).reshape(p.shape[:-1])
+
+    def save(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez_compressed(tmp, values=self.values, origin=self.origin, spacing=self.spacing, signed=self.signed)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> DistanceField:
+        with np.load(path, allow_pickle=False) as z:
+            return cls(z["values"], z["origin"], float(z["spacing"]), bool(z["signed"]))
+
+
+def mesh_key(mesh: trimesh.Trimesh, spacing: float, margin: float) -> str:
+    """Hash of the mesh and the grid settings: a changed mesh or resolution never reuses an old grid."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    h.update(f"{spacing:.6g}/{margin:.6g}/v{FIELD_VERSION}".encode())
+    return h.hexdigest()[:24]
+
+
+def distance_field(mesh: trimesh.Trimesh, spacing: float = DEFAULT_SPACING_MM, margin: float = DEFAULT_MARGIN_MM,
+                   cache: bool = True) -> DistanceField:
+    """The object's distance grid, from the disk cache when this mesh and resolution were built before."""
+    path = cache_dir() / f"field-{mesh_key(mesh, spacing, margin)}.npz"
+    if cache and path.is_file():
+        try:
+            return DistanceField.load(path)
+        except (OSError, ValueError, KeyError):
+            pass                                  # a damaged cache entry is rebuilt below
+    field = build_field(mesh, spacing, margin)
+    if cache:
+        field.save(path)
+    return field
+
+
+def build_field(mesh: trimesh.Trimesh, spacing: float = DEFAULT_SPACING_MM,
+                margin: float = DEFAULT_MARGIN_MM) -> DistanceField:
+    """Compute the grid from the mesh (no cache)."""
+    lo = mesh.bounds[0] - margin
+    n = np.ceil((mesh.bounds[1] + margin - lo) / spacing).astype(int) + 1
+    axes = [lo[i] + spacing * np.arange(n[i]) for i in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    dist = _unsigned_distance(mesh, nodes, spacing)
+    signed = bool(mesh.is_watertight)
+    if signed:
+        dist = np.where(_inside(mesh, axes), -dist, dist)
+    return DistanceField(dist.reshape(*n).astype(np.float32), lo, spacing, signed)
+
+
+def _unsigned_distance(mesh: trimesh.Trimesh, nodes: np.ndarray, spacing: float) -> np.ndarray:
+    """Coarse samples everywhere (k-d queries slow down with sample count), exact triangles near the surface."""
+    n_coarse = int(np.clip(2.0 * mesh.area, 2_000, 400_000))
+    coarse, _ = trimesh.sample.sample_surface(mesh, n_coarse, seed=1)
+    dist, _ = cKDTree(coarse).query(nodes, k=1, workers=-1)
+    slack = np.sqrt(mesh.area / n_coarse)                      # how much the coarse samples can overestimate
+    near = np.flatnonzero(dist < _EXACT_BAND_MM + slack)
+    if near.size:
+        count = int(np.clip(mesh.area / (0.25 * spacing) ** 2, 20_000, 2_000_000))
+        samples, face_of = trimesh.sample.sample_surface(mesh, count, seed=0)
+        _, idx = cKDTree(samples).query(nodes[near], k=_CANDIDATES, workers=-1)
+        faces = face_of[idx]                                   # candidate triangles per near node
+        pts = np.repeat(nodes[near], _CANDIDATES, axis=0)
+        closest = trimesh.triangles.closest_point(mesh.triangles[faces.ravel()], pts)
+        exact = np.linalg.norm(closest - pts, axis=1).reshape(-1, _CANDIDATES).min(axis=1)
+        dist[near] = np.minimum(dist[near], exact)
+    return dist
+
+
+def _inside(mesh: trimesh.Trimesh, axes: list[np.ndarray]) -> np.ndarray:
+    """Inside test of every node by ray parity along z columns (rays nudged off the grid to miss edges)."""
+    xs, ys, zs = axes
+    nx, ny, nz = len(xs), len(ys), len(zs)
+    h = xs[1] - xs[0]
+    nudge = np.array([np.sqrt(2.0), np.sqrt(3.0)]) * 1e-4 * h
+    tri = mesh.triangles
+    lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+    i0 = np.clip(np.ceil((lo[:, 0] - xs[0] - nudge[0]) / h), 0, nx).astype(int)
+    i1 = np.clip(np.floor((hi[:, 0] - xs[0] - nudge[0]) / h), -1, nx - 1).astype(int)
+    j0 = np.clip(np.ceil((lo[:, 1] - ys[0] - nudge[1]) / h), 0, ny).astype(int)
+    j1 = np.clip(np.floor((hi[:, 1] - ys[0] - nudge[1]) / h), -1, ny - 1).astype(int)
+    crossings = np.zeros((nx, ny, nz + 1), np.int32)
+    for f in np.flatnonzero((i1 >= i0) & (j1 >= j0)):       # per triangle: the columns under its footprint
+        ii, jj = np.meshgrid(np.arange(i0[f], i1[f] + 1), np.arange(j0[f], j1[f] + 1), indexing="ij")
+        ii, jj = ii.ravel(), jj.ravel()
+        z = _column_hits(tri[f], xs[ii] + nudge[0], ys[jj] + nudge[1])
+        ok = np.isfinite(z)
+        k = np.clip(np.floor((z[ok] - zs[0]) / h).astype(int) + 1, 0, nz)
+        np.add.at(crossings, (ii[ok], jj[ok], k), 1)
+    return (np.cumsum(crossings, axis=2)[:, :, :nz] % 2 == 1).ravel()
+
+
+def _column_hits(tri: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """z where vertical lines (x, y) cross one triangle, inf where they miss (barycentric test in xy)."""
+    a, b, c = tri
+    det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])
+    if abs(det) < 1e-12:
+        return np.full(x.shape, np.inf)                       # vertical triangle: the parity never sees it
+    u = ((x - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (y - a[1])) / det
+    v = ((b[0] - a[0]) * (y - a[1]) - (x - a[0]) * (b[1] - a[1])) / det
+    hit = (u >= 0) & (v >= 0) & (u + v <= 1)
+    return np.where(hit, a[2] + u * (b[2] - a[2]) + v * (c[2] - a[2]), np.inf)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vitac_hw.errors import UserError
-from vitac_hw.policy.align import align, fit_clock, policy_ticks, unwrap_board_us
+from vitac_hw.policy.align import align, fit_clock, policy_ticks
 
 
 def _stream(fps: float, seconds: float, start: float, seed: int) -> np.ndarray:
@@ -51,14 +51,6 @@ def test_policy_ticks_start_when_every_stream_has_data():
     assert ticks[0] == max(t[0] for t in streams)
 
 
-def test_board_counter_unwraps_across_the_u32_boundary():
-    period_us = 33_333
-    true = (1 << 32) - 5 * period_us + period_us * np.arange(20, dtype=np.int64)
-    wire = (true % (1 << 32)).astype(np.uint32)
-    assert (np.diff(wire.astype(np.int64)) < 0).any()
-    assert np.array_equal(np.diff(unwrap_board_us(wire)), np.full(19, period_us))
-
-
 def test_clock_fit_recovers_board_drift_and_offset_from_chunked_arrivals():
     rng = np.random.default_rng(0)
     board = np.arange(600) / 150.0
@@ -80,8 +72,6 @@ def test_bad_timestamps_get_clear_errors():
         align(t[:4], np.zeros(5), np.array([0.2]))
     with pytest.raises(UserError, match="precedes the first frame"):
         align(np.array([1.0, 2.0]), np.zeros(2), np.array([0.5, 1.5]))
-    with pytest.raises(UserError, match="go backwards at frame 2"):
-        unwrap_board_us(np.array([1000, 2000, 1500], dtype=np.uint32))
     with pytest.raises(UserError, match="do not overlap"):
         policy_ticks([np.array([0.0, 1.0]), np.array([2.0, 3.0])])
     with pytest.raises(UserError, match="unknown alignment rule"):

@@ -23,7 +23,6 @@ from vitac_hw.errors import UserError
 
 RULES = ("latest", "linear")
 POLICY_RATE_HZ = 10.0
-BOARD_CLOCK_WRAP_US = 1 << 32
 
 
 @dataclass(frozen=True)
@@ -34,27 +33,6 @@ class Aligned:
     values: np.ndarray
     index: np.ndarray
     age_s: np.ndarray
-
-
-def unwrap_board_us(board_us: np.ndarray) -> np.ndarray:
-    """Board microsecond stamps (u32, wrapping every 71.6 min) as a continuous int64 count.
-
-    A decrease counts as a wrap only if the step modulo 2**32 is under half the range; any other
-    decrease is a clock that went backwards and is an error.
-    """
-    t = np.asarray(board_us, np.int64)
-    if t.ndim != 1:
-        raise UserError(f"board timestamps must be one-dimensional, got shape {t.shape}")
-    if t.size and (t.min() < 0 or t.max() >= BOARD_CLOCK_WRAP_US):
-        raise UserError("board timestamps must be unsigned 32-bit microsecond counts")
-    step = np.diff(t)
-    wrapped = step % BOARD_CLOCK_WRAP_US
-    back = (step < 0) & (wrapped >= BOARD_CLOCK_WRAP_US // 2)
-    if back.any():
-        i = int(np.flatnonzero(back)[0]) + 1
-        raise UserError(f"board timestamps go backwards at frame {i} ({t[i - 1]} -> {t[i]} us): "
-                        "not one continuous recording")
-    return np.concatenate([t[:1], t[0] + np.cumsum(wrapped)])
 
 
 def check_times(times_s: np.ndarray, n_values: int, name: str = "stream") -> np.ndarray:
@@ -69,17 +47,22 @@ def check_times(times_s: np.ndarray, n_values: int, name: str = "stream") -> np.
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise UserError(f"{name}: timestamps are not strictly increasing at frame {i} ({t[i - 1]!r} -> {t[i]!r} s)")
+        raise UserError(f"{name}: timestamps are not strictly increasing at frame {i} ({t[i - 1]:.6f} -> {t[i]:.6f} s)")
     return t
 
 
-def policy_ticks(streams_s: Sequence[np.ndarray], rate_hz: float = POLICY_RATE_HZ) -> np.ndarray:
-    """Ticks at ``rate_hz`` from the moment every stream has a frame to the last frame of the earliest-ending one."""
+def policy_ticks(streams_s: Sequence[np.ndarray], rate_hz: float = POLICY_RATE_HZ,
+                 start_after: Sequence[np.ndarray] = ()) -> np.ndarray:
+    """Ticks at ``rate_hz`` from the moment every stream has a frame to the last frame of the earliest-ending one.
+
+    ``start_after`` are further series (events such as gripper poses) that must have begun too;
+    they do not shorten the clock, their latest value is held.
+    """
     if not rate_hz > 0 or not np.isfinite(rate_hz):
         raise UserError(f"policy rate must be a positive number of Hz, got {rate_hz!r}")
     if not streams_s:
         raise UserError("no tactile streams to align")
-    start = max(float(np.asarray(t)[0]) for t in streams_s)
+    start = max(float(np.asarray(t)[0]) for t in [*streams_s, *start_after])
     stop = min(float(np.asarray(t)[-1]) for t in streams_s)
     if stop < start:
         raise UserError(f"the streams do not overlap in time (latest start {start:.3f} s, earliest end {stop:.3f} s)")

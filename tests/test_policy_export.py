@@ -152,3 +152,28 @@ def test_bad_recordings_get_one_line_errors_and_no_output(tmp_path, case, messag
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert "Traceback" not in proc.stderr and not (tmp_path / "x.zarr").exists()
+
+
+def test_bench_policy_prints_the_json_contract():
+    proc = run("bench", "policy", "--json", "--repeats", "2", "--points", "5000")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert isinstance(result["ms_per_observation"], float) and result["ms_per_observation"] > 0
+    assert result["points"] == 512 + 4 * 256 and result["input_points"] == 3 * 5000
+
+
+def test_export_of_a_simulated_two_board_recording(tmp_path):
+    rec = tmp_path / "sim.vtrec"
+    proc = run("record", "-p", "sim://left?seed=1", "-p", "sim://right?seed=2", "--seconds", "0.6",
+               "--out", str(rec), "--json")
+    assert proc.returncode == 0, proc.stderr
+    frames = json.loads(proc.stdout)["per_stream"]
+    proc = run("export", "-r", str(rec), "--out", str(tmp_path / "s.zarr"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)["episode"][0]
+    assert [s["frames"] for s in summary["streams"]] == frames
+    ends, data = _plain_zarr(tmp_path / "s.zarr")
+    assert ends[-1] == summary["steps"] >= 4 and data["tactile"].shape[1:] == (2, 16, 16)
+    fps = min(s["fps"] for s in summary["streams"])
+    assert 0 <= data["tactile_age"].min() and data["tactile_age"].max() < 1.05 / fps
+    assert 0 < data["tactile"].max() <= 1.0

@@ -1,0 +1,209 @@
+"""SE(3) particle filter over the object pose, weighted by how well the contacts fit the object surface.
+
+Each particle is an object-to-base pose (R, t). An observation is the set of active tactile
+points (contacts) in the base frame, plus free-space probes: pad units that read nothing
+(the object surface must not be there) and points just behind pressed units (inside the
+finger, where the object cannot be). Instead of moving the object model per particle we
+move the few contacts into each particle's object frame and read the cached distance grid,
+which is what makes 2,000 particles x 64 contacts fit in a few milliseconds.
+
+The weights are tempered and normalized by the number of contacts, so the sharpness of
+the likelihood does not grow with contact area, and computed relative to the best particle
+so the exponential never underflows. With zero contacts the filter only predicts (coasts).
+The estimate is reported as clusters of particles (modes), never as a mean across modes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vitac_hw.pose.field import DistanceField
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Tuning of the tracker; the defaults are the ones the benchmark reports."""
+
+    particles: int = 2000
+    sigma_mm: float = 0.7            # contact-to-surface distance that costs one unit
+    temper: float = 6.0              # effective independent contacts per update (likelihood sharpness)
+    cap_mm: float = 4.0              # a contact farther than this counts as an outlier, no worse
+    free_margin_mm: float = 0.4      # object may sink this far into a pad unit that reads nothing
+    free_weight: float = 1.0
+    behind_mm: float = 2.0           # depth behind a pressed unit that must be outside the object
+    motion_trans_mm: float = 0.3     # diffusion per update on top of the gripper motion
+    motion_rot_deg: float = 0.6
+    rough_trans_mm: float = 0.25     # roughening after resampling
+    rough_rot_deg: float = 0.5
+    mode_trans_mm: float = 4.0       # particles within this of a mode's seed belong to it ...
+    mode_rot_deg: float = 8.0        # ... and within this rotation
+    mode_min_weight: float = 0.02    # modes lighter than this are not reported
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One cluster of the posterior: its pose, its share of the weight and its spread."""
+
+    pose: np.ndarray        # (4, 4) object-to-base
+    weight: float
+    spread_mm: float        # weighted RMS distance of its particles' object centres from the mode's
+    spread_deg: float       # weighted RMS rotation from the mode's
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything one update needs, in the base frame (mm)."""
+
+    contacts: np.ndarray                                               # (M, 3) pressed units
+    free: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (K, 3) units that read nothing
+    behind: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (B, 3) inside the finger
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Indices drawn by systematic resampling (one uniform offset, N evenly spaced positions).
+
+    The cumulative sum is forced to end at exactly 1 so rounding can never index past the end
+    (filterpy 2.0 lacks this guard).
+    """
+    w = np.asarray(weights, float)
+    n = w.size
+    cumulative = np.cumsum(w / w.sum())
+    cumulative[-1] = 1.0
+    positions = (rng.random() + np.arange(n)) / n
+    return np.searchsorted(cumulative, positions, side="right")
+
+
+def random_rotations(n: int, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3, 3) rotations with isotropic Gaussian rotation vectors of ``sigma_deg`` per axis."""
+    return Rotation.from_rotvec(rng.normal(0.0, np.radians(sigma_deg), (n, 3))).as_matrix()
+
+
+class ParticleFilter:
+    """Tracks one object's pose from tactile contacts; see the module docstring."""
+
+    def __init__(self, field: DistanceField, centre: np.ndarray, config: FilterConfig | None = None,
+                 seed: int = 0) -> None:
+        self.field = field
+        self.config = config or FilterConfig()
+        self.centre = np.asarray(centre, float)        # object-frame point whose position modes are compared by
+        self.rng = np.random.default_rng(seed)
+        n = self.config.particles
+        self.R = np.tile(np.eye(3), (n, 1, 1))
+        self.t = np.zeros((n, 3))
+        self.weights = np.full(n, 1.0 / n)
+        self.updates = 0
+
+    def initialize(self, mean_pose: np.ndarray, trans_sigma_mm: float, rot_sigma_deg: float) -> None:
+        """Spread particles around a prior pose (rotations about the object centre, Gaussian)."""
+        n = self.config.particles
+        mean = np.asarray(mean_pose, float)
+        dr = random_rotations(n, rot_sigma_deg, self.rng)
+        self.R = dr @ mean[:3, :3]
+        c_world = mean[:3, :3] @ self.centre + mean[:3, 3]
+        self.t = c_world - self.R @ self.centre + self.rng.normal(0.0, trans_sigma_mm, (n, 3))
+        self.weights = np.full(n, 1.0 / n)
+
+    def predict(self, delta: np.ndarray, pivot: np.ndarray) -> None:
+        """Apply the gripper's motion ``delta`` (base-frame 4x4), then diffuse about ``pivot`` (the grasp)."""
+        c = self.config
+        d = np.asarray(delta, float)
+        self.R = d[:3, :3] @ self.R
+        self.t = self.t @ d[:3, :3].T + d[:3, 3]
+        self._jitter(c.motion_trans_mm, c.motion_rot_deg, np.asarray(pivot, float))
+
+    def _jitter(self, trans_mm: float, rot_deg: float, pivot: np.ndarray) -> None:
+        n = len(self.t)
+        dr = random_rotations(n, rot_deg, self.rng)
+        self.R = dr @ self.R
+        self.t = np.einsum("nij,nj->ni", dr, self.t - pivot) + pivot + self.rng.normal(0.0, trans_mm, (n, 3))
+
+    def costs(self, obs: Observation) -> np.ndarray:
+        """Per-particle cost: mean capped squared contact distance plus free-space penalties, in sigma^2."""
+        c = self.config
+        s2 = c.sigma_mm**2
+        cost = np.minimum(self._lookup(obs.contacts, exact=True) ** 2, c.cap_mm**2).mean(axis=1) / s2
+        if self.field.signed:
+            if len(obs.free):
+                sink = np.maximum(-self._lookup(obs.free) - c.free_margin_mm, 0.0)
+                cost += c.free_weight * (sink**2).mean(axis=1) / s2
+            if len(obs.behind):
+                inside = np.maximum(-self._lookup(obs.behind), 0.0)
+                cost += c.free_weight * (inside**2).mean(axis=1) / s2
+        return cost
+
+    def _lookup(self, points: np.ndarray, exact: bool = False) -> np.ndarray:
+        """(N, P) distance of base-frame points in each particle's object frame (grid index space)."""
+        f = self.field
+        inv_h = 1.0 / f.spacing
+        a = (self.R.transpose(2, 0, 1) * inv_h).astype(np.float32)              # (3, N, 3): rows of R^T / h
+        b = (np.einsum("nji,nj->in", self.R, self.t) + f.origin[:, None]) * inv_h
+        g = a @ np.asarray(points, np.float32).T                                # (3, N, P)
+        g -= b.astype(np.float32)[:, :, None]
+        g = g.reshape(3, -1)
+        d = f.trilinear(g) if exact else f.nearest(g)
+        return d.reshape(len(self.t), -1)
+
+    def update(self, obs: Observation) -> bool:
+        """Weight the particles by one observation; resample (with roughening) when ESS < N/2.
+
+        Returns False when there were no contacts and the filter coasted.
+        """
+        if len(obs.contacts) == 0:
+            return False
+        cost = self.costs(obs)
+        logw = np.log(np.maximum(self.weights, 1e-300)) - self.config.temper * (cost - cost.min())
+        w = np.exp(logw - logw.max())
+        self.weights = w / w.sum()
+        self.updates += 1
+        if self.ess() < 0.5 * len(w):
+            self._resample(np.asarray(obs.contacts, float).mean(axis=0))
+        return True
+
+    def ess(self) -> float:
+        """Effective sample size of the current weights."""
+        return float(1.0 / np.sum(self.weights**2))
+
+    def _resample(self, pivot: np.ndarray) -> None:
+        idx = systematic_resample(self.weights, self.rng)
+        self.R, self.t = self.R[idx], self.t[idx]
+        self.weights = np.full(len(idx), 1.0 / len(idx))
+        self._jitter(self.config.rough_trans_mm, self.config.rough_rot_deg, pivot)
+
+    def modes(self, max_modes: int = 8) -> list[Mode]:
+        """Clusters of the weighted particles, heaviest first (greedy: seed at the heaviest unassigned)."""
+        c = self.config
+        centres = self.R @ self.centre + self.t
+        free = np.ones(len(self.t), bool)
+        found = []
+        cos_lim = np.cos(np.radians(c.mode_rot_deg))
+        for _ in range(4 * max_modes):
+            if not free.any():
+                break
+            cand = np.flatnonzero(free)
+            s = cand[np.argmax(self.weights[cand])]
+            near = np.linalg.norm(centres[cand] - centres[s], axis=1) <= c.mode_trans_mm
+            cos = (np.einsum("nij,ij->n", self.R[cand], self.R[s]) - 1.0) / 2.0
+            members = cand[near & (cos >= cos_lim)]
+            free[members] = False
+            mode = self._mode_of(members, centres)
+            if mode.weight >= c.mode_min_weight:
+                found.append(mode)
+        return sorted(found, key=lambda m: -m.weight)[:max_modes]
+
+    def _mode_of(self, members: np.ndarray, centres: np.ndarray) -> Mode:
+        w = self.weights[members]
+        total = float(w.sum())
+        w = w / total
+        centre = w @ centres[members]
+        u, _, vt = np.linalg.svd(np.einsum("n,nij->ij", w, self.R[members]))
+        rot = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt             # chordal mean rotation
+        pose = np.eye(4)
+        pose[:3, :3] = rot
+        pose[:3, 3] = centre - rot @ self.centre
+        spread = float(np.sqrt(w @ np.sum((centres[members] - centre) ** 2, axis=1)))
+        cos = np.clip((np.einsum("nij,ij->n", self.R[members], rot) - 1.0) / 2.0, -1.0, 1.0)
+        spread_deg = float(np.degrees(np.sqrt(w @ np.arccos(cos) ** 2)))
+        return Mode(pose, total, spread, spread_deg)

@@ -1,0 +1,146 @@
+"""The simulated pad must be as imperfect as a real one (docs/simulator.md): measure each flaw."""
+
+import numpy as np
+
+from vitac_hw.pad.contact import round_tip_forces, sphere_forces
+from vitac_hw.pad.physics import (
+    PadModel,
+    PadParams,
+    adc_code,
+    conductance_from_voltages,
+    sense_voltages,
+)
+
+
+def _unit_press(shape, r, c, f):
+    forces = np.zeros(shape)
+    forces[r, c] = f
+    return forces
+
+
+def _press_cycle(model, r, c, peak, t0, steps=40, dt=0.05):
+    """Load to ``peak`` and unload; returns (force, reading) for the loading and unloading halves."""
+    up = np.linspace(0.1, peak, steps)
+    down = up[::-1]
+    out = []
+    t = t0
+    for branch in (up, down):
+        vals = []
+        for f in branch:
+            vals.append(model.read(_unit_press(model.shape, r, c, f), t, "precise")[r, c])
+            t += dt
+        out.append(np.array(vals, float))
+    model.read(np.zeros(model.shape), t, "precise")  # release: ends the press
+    return up, out[0], out[1][::-1], t + 1.0
+
+
+def test_readout_formula_and_its_exact_inverse():
+    rng = np.random.default_rng(0)
+    g = rng.uniform(0, 2e-4, (16, 16))
+    v = sense_voltages(g, 10_000.0)
+    j = 5
+    expected = g[3, j] / (g[:, j].sum() + 1 / 10_000.0)
+    assert np.isclose(v[3, j], expected)
+    assert np.allclose(conductance_from_voltages(v, 10_000.0), g, rtol=1e-10, atol=1e-18)
+
+
+def test_reading_is_about_linear_in_log_force_then_saturates():
+    p = PadParams.from_seed(1, dead_lines=False)
+    f = np.geomspace(1, 9, 9)
+    v = np.array([p.true_voltage(_unit_press((16, 16), 4, 4, x))[4, 4] for x in f])
+    slope, icpt = np.polyfit(np.log(f), v, 1)
+    resid = v - (slope * np.log(f) + icpt)
+    assert slope > 0 and np.abs(resid).max() < 0.06 * (v.max() - v.min())
+    above = [p.true_voltage(_unit_press((16, 16), 4, 4, x))[4, 4] for x in (p.f_sat[4, 4] + 1, 14.0)]
+    assert above[1] - above[0] < 0.1 * (v[-1] - v[0])  # flat above the saturation onset
+
+
+def test_part_to_part_gain_spread_is_about_20_percent():
+    spreads = [np.std(np.log(PadParams.from_seed(s).gain)) for s in range(5)]
+    assert 0.12 < np.mean(spreads) < 0.25
+
+
+def test_single_unit_repeatability_is_about_3_percent():
+    m = PadModel.from_seed(2, dead_lines=False)
+    t, vals = 0.0, []
+    for _ in range(30):
+        vals.append(m.conductance(_unit_press(m.shape, 6, 6, 4.0), t)[6, 6])
+        m.conductance(np.zeros(m.shape), t + 0.01)
+        t += 5.0
+    rel = np.std(vals) / np.mean(vals)
+    assert 0.015 < rel < 0.05
+
+
+def test_hysteresis_unloading_reads_higher_by_about_10_percent():
+    m = PadModel.from_seed(4, dead_lines=False)
+    f, load, unload, _ = _press_cycle(m, 3, 3, 8.0, 0.0)
+    mid = (f > 2) & (f < 6)
+    g_ratio = np.mean(unload[mid] / load[mid])
+    assert unload[mid].mean() > load[mid].mean()
+    assert 1.02 < g_ratio < 1.2
+
+
+def test_adc_noise_is_about_one_lsb_in_precise_mode():
+    m = PadModel.from_seed(5, dead_lines=False)
+    forces = _unit_press(m.shape, 8, 8, 3.0)
+    m.read(forces, 0.0, "precise")
+    reads = np.array([m.read(forces, 10.0 + 1e-4 * k, "precise")[8, 8] for k in range(300)], float)
+    assert 0.6 < reads.std() < 1.6
+
+
+def test_baseline_drifts_over_minutes():
+    m = PadModel.from_seed(6, dead_lines=False)
+    zero = np.zeros(m.shape)
+    early = np.mean([m.read(zero, t, "precise").mean() for t in np.linspace(0, 5, 20)])
+    late = np.mean([m.read(zero, t, "precise").mean() for t in np.linspace(600, 605, 20)])
+    assert abs(late - early) > 1.0
+
+
+def test_creep_under_constant_load():
+    m = PadModel.from_seed(7, dead_lines=False)
+    forces = _unit_press(m.shape, 2, 9, 5.0)
+    g0 = m.conductance(forces, 0.0)[2, 9]
+    g1 = m.conductance(forces, 10.0)[2, 9]
+    assert 1.01 < g1 / g0 < 1.06
+
+
+def test_some_seeds_have_a_dead_line_and_it_reads_zero():
+    dead = [s for s in range(40) if PadParams.from_seed(s).dead_rows or PadParams.from_seed(s).dead_cols]
+    assert 0.15 * 40 < len(dead) < 0.6 * 40
+    p = PadParams.from_seed(dead[0])
+    v = p.true_voltage(np.full((16, 16), 3.0))
+    if p.dead_rows:
+        assert np.all(v[p.dead_rows[0]] == 0)
+    else:
+        assert np.all(v[:, p.dead_cols[0]] == 0)
+
+
+def test_same_seed_same_pad_other_seed_other_pad():
+    a, b, c = PadParams.from_seed(9), PadParams.from_seed(9), PadParams.from_seed(10)
+    assert np.array_equal(a.gain, b.gain) and not np.allclose(a.gain, c.gain)
+
+
+def test_cross_talk_between_units_on_one_sense_line():
+    p = PadParams.from_seed(3, dead_lines=False)
+    alone = p.true_voltage(_unit_press((16, 16), 2, 7, 4.0))[2, 7]
+    both = _unit_press((16, 16), 2, 7, 4.0) + _unit_press((16, 16), 10, 7, 6.0)
+    other_col = _unit_press((16, 16), 2, 7, 4.0) + _unit_press((16, 16), 10, 8, 6.0)
+    assert p.true_voltage(both)[2, 7] < 0.9 * alone  # shares sense line 7: reading drops
+    assert np.isclose(p.true_voltage(other_col)[2, 7], alone)  # other sense line: no effect
+
+
+def test_round_tip_spreads_force_uniformly_and_conserves_it():
+    f = round_tip_forces((0.0, 0.0), 7.5, 11.0, 16, 16, 1.75)
+    assert np.isclose(f.sum(), 11.0, rtol=0.03)  # 15 mm tip fits inside the 28 mm active area
+    inner = f[6:10, 6:10]
+    assert np.allclose(inner, inner.mean(), rtol=1e-6)
+
+
+def test_sphere_press_is_peaked_and_conserves_force():
+    f = sphere_forces((0.0, 0.0), 10.0, 5.0, 16, 16, 1.75)
+    assert np.isclose(f.sum(), 5.0)
+    assert f[7:9, 7:9].min() > f[6, 6] > 0 and f[2, 2] == 0
+
+
+def test_adc_code_is_floor_and_clipped():
+    assert adc_code(np.array([0.0, 0.5, 1023.9 / 1024, 1.2, -0.1])).tolist() == [0, 512, 1023, 1023, 0]

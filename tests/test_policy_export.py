@@ -177,3 +177,21 @@ def test_export_of_a_simulated_two_board_recording(tmp_path):
     fps = min(s["fps"] for s in summary["streams"])
     assert 0 <= data["tactile_age"].min() and data["tactile_age"].max() < 1.05 / fps
     assert 0 < data["tactile"].max() <= 1.0
+
+
+def test_a_calibration_function_sees_each_pads_counts(tmp_path):
+    from vitac_hw.io.recording import Recording
+    from vitac_hw.policy.episode import EpisodeOptions, episode_from_recording
+
+    write_recording(tmp_path / "c.vtrec", 1.13)
+    seen = {}
+
+    def calibrate(stream_id, counts):
+        seen[stream_id] = counts.shape
+        return np.log1p(counts.astype(float)) + 10 * stream_id
+
+    plain = episode_from_recording(Recording(tmp_path / "c.vtrec")).data["tactile"]
+    calibrated = episode_from_recording(Recording(tmp_path / "c.vtrec"), EpisodeOptions(calibrate=calibrate))
+    assert seen == {0: (37, 16, 16), 1: (169, 16, 16)}
+    expected = np.log1p(np.rint(plain * 1023)) + 10 * np.arange(2)[None, :, None, None]
+    assert np.allclose(calibrated.data["tactile"], expected, atol=1e-5)

@@ -132,7 +132,7 @@ def test_voxel_thinning_keeps_fps_coverage_close_to_exact_fps(scene):
 
 
 def test_fps_is_deterministic_under_a_seed(scene):
-    cloud = merge_and_crop(scene.clouds, scene.extrinsics, WORKSPACE)
+    cloud = merge_and_crop(scene.clouds, scene.extrinsics, WORKSPACE).T
     a, b = farthest_point_sampling(cloud, 64, seed=7), farthest_point_sampling(cloud, 64, seed=7)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, farthest_point_sampling(cloud, 64, seed=8))

@@ -40,7 +40,7 @@ def visual_points(clouds: Sequence[np.ndarray], extrinsics: Sequence[np.ndarray 
     target = 8 * n_points if candidates is None else int(candidates)
     if target > 0:
         xyz = thin_to(xyz, target)
-    chosen = farthest_point_sampling(xyz, n_points, seed)
+    chosen = farthest_point_sampling(xyz.T, n_points, seed)
     if chosen.size < n_points:
         chosen = np.resize(chosen, n_points)
     return xyz[:, chosen].T.astype(np.float64)

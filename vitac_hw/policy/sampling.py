@@ -112,14 +112,13 @@ def thin_to(xyz: np.ndarray, target: int) -> np.ndarray:
 def farthest_point_sampling(xyz: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     """Indices of ``n`` points chosen greedily, each the farthest from those already chosen.
 
-    ``xyz`` is (3, m) or (m, 3). The start point is drawn from ``seed``, so the result is
-    deterministic under a seed. With fewer than ``n`` points every index is returned (in FPS order).
+    ``xyz`` is (m, 3). The start point is drawn from ``seed``, so the result is deterministic
+    under a seed. With fewer than ``n`` points every index is returned (in FPS order).
     """
     p = np.asarray(xyz, np.float32)
-    if p.ndim != 2 or 3 not in p.shape:
-        raise UserError(f"points must have shape (3, m) or (m, 3), got {p.shape}")
-    cols = p if p.shape[0] == 3 and p.shape[1] != 3 else p.T
-    x, y, z = (np.ascontiguousarray(c) for c in cols)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise UserError(f"points must have shape (m, 3), got {p.shape}")
+    x, y, z = (np.ascontiguousarray(c) for c in p.T)  # no copy when p is the transpose of (3, m) rows
     m = x.size
     if m == 0:
         raise UserError("farthest point sampling needs at least one point")

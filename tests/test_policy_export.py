@@ -29,7 +29,7 @@ def _opening(t: float) -> float:
 
 
 def write_recording(path: Path, seconds: float, fps=(33.0, 150.0), rates=(1.002, 0.9985), shape=(16, 16),
-                    backwards_at: int | None = None, seed: int = 0) -> dict:
+                    backwards_at: int | None = None, arm: int = 0, seed: int = 0) -> dict:
     """A two-pad recording whose frame k carries the value k; returns the true host time of every frame."""
     rng = np.random.default_rng(seed)
     records, truth = [], {}
@@ -45,7 +45,7 @@ def write_recording(path: Path, seconds: float, fps=(33.0, 150.0), rates=(1.002,
                              for k in range(start, min(start + 3, n)))
             records.append((host[min(start + 2, n - 1)] + rng.uniform(0.0005, 0.003), Kind.RX, pad, chunk))
     for t in np.arange(0.0, seconds, 0.02):
-        ev = {"type": "gripper", "ee_pose": _ee_pose(t).ravel().tolist(), "opening_mm": _opening(t)}
+        ev = {"type": "gripper", "ee_pose": _ee_pose(t).ravel().tolist(), "opening_mm": _opening(t), "arm": arm}
         records.append((HOST0 + 0.01 + t, Kind.EVENT, 0, json.dumps(ev).encode()))
     for t in np.arange(0.0, seconds, 0.01):
         ev = {"type": "joints", "q": [np.sin(t), np.cos(t), t, 0.0, 0.0, 0.0]}
@@ -141,6 +141,7 @@ def test_pooled_export_places_points_at_block_centres(tmp_path):
     ("backwards", "not strictly increasing"),
     ("shape", "frames are 8x8 but the pad geometry 'vitac-16x16' has 16x16"),
     ("missing", "cannot read"),
+    ("arm", "2 pads sit on arm(s) 0 but there are no gripper events for arm(s) 0"),
 ])
 def test_bad_recordings_get_one_line_errors_and_no_output(tmp_path, case, message):
     rec = tmp_path / "r.vtrec"
@@ -148,6 +149,8 @@ def test_bad_recordings_get_one_line_errors_and_no_output(tmp_path, case, messag
         write_recording(rec, 1.0, backwards_at=10)
     elif case == "shape":
         write_recording(rec, 1.0, shape=(8, 8))
+    elif case == "arm":
+        write_recording(rec, 1.0, arm=1)
     proc = run("export", "-r", str(rec), "--out", str(tmp_path / "x.zarr"))
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

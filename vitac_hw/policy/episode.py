@@ -133,11 +133,11 @@ def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None
     grippers = _gripper_series(rec)
     joints = _joint_series(rec)
     if grippers:
-        missing = sorted({i // 2 for i in range(len(tactile))} - set(grippers))
+        needed = sorted({i // 2 for i in range(len(tactile))})
+        missing = sorted(set(needed) - set(grippers))
         if missing:
-            raise UserError(f"{rec.path.name}: {len(tactile)} pads need gripper events for arm(s) "
-                            f"{', '.join(map(str, range(max(grippers) + 1)))}; none for arm(s) "
-                            f"{', '.join(map(str, missing))}")
+            raise UserError(f"{rec.path.name}: {len(tactile)} pads sit on arm(s) {', '.join(map(str, needed))} but "
+                            f"there are no gripper events for arm(s) {', '.join(map(str, missing))}")
     event_series = [s for pair in grippers.values() for s in pair] + ([joints] if joints else [])
     ticks = policy_ticks([s.times for s in tactile], opt.rate_hz, start_after=[s.times for s in event_series])
 
@@ -160,7 +160,7 @@ def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None
         model = GripperModel(opt.geometry, opt.finger_base_mm)
         points = []
         for k in range(ticks.size):
-            fingers = [model.finger_poses(pose[k, i], float(opening[k, i])) for i in range(len(arms))]
+            fingers = {a: model.finger_poses(pose[k, i], float(opening[k, i])) for i, a in enumerate(arms)}
             finger_poses = [fingers[i // 2][i % 2] for i in range(len(tactile))]
             raw = [a.values[k] for a in aligned]
             points.append(tactile_rows(raw, finger_poses, opt.geometry, opt.transforms))

@@ -174,14 +174,14 @@ def _inside(mesh: trimesh.Trimesh, axes: list[np.ndarray]) -> np.ndarray:
     for f in np.flatnonzero((i1 >= i0) & (j1 >= j0)):       # per triangle: the columns under its footprint
         ii, jj = np.meshgrid(np.arange(i0[f], i1[f] + 1), np.arange(j0[f], j1[f] + 1), indexing="ij")
         ii, jj = ii.ravel(), jj.ravel()
-        z = _column_hits(tri[f], xs[ii] + nudge[0], ys[jj] + nudge[1])
+        z = column_hits(tri[f], xs[ii] + nudge[0], ys[jj] + nudge[1])
         ok = np.isfinite(z)
         k = np.clip(np.floor((z[ok] - zs[0]) / h).astype(int) + 1, 0, nz)
         np.add.at(crossings, (ii[ok], jj[ok], k), 1)
     return (np.cumsum(crossings, axis=2)[:, :, :nz] % 2 == 1).ravel()
 
 
-def _column_hits(tri: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def column_hits(tri: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """z where vertical lines (x, y) cross one triangle, inf where they miss (barycentric test in xy)."""
     a, b, c = tri
     det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])

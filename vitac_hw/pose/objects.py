@@ -8,7 +8,7 @@ symmetry, so errors can be reported modulo the symmetry the touch cannot see.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,14 +20,20 @@ from vitac_hw.errors import UserError
 
 @dataclass(frozen=True)
 class ObjectModel:
-    """A rigid object in its own frame (mm). ``symmetry_order`` turns about ``axis_dir`` through ``axis_point``
-    map the grasped part onto itself (1 = none)."""
+    """A rigid object in its own frame (mm).
+
+    ``symmetry_order`` turns about ``axis_dir`` through ``axis_point`` map the grasped part onto
+    itself (1 = none). ``grasp`` is the nominal in-hand pose: object-to-grasp-frame, where the
+    grasp frame has the end-effector's axes (y the closing axis, z toward the fingertips) and its
+    origin midway between the pad centres. The simulated grasps start from it.
+    """
 
     name: str
     mesh: trimesh.Trimesh
     axis_point: np.ndarray
     axis_dir: np.ndarray
     symmetry_order: int = 1
+    grasp: np.ndarray = field(default_factory=lambda: np.eye(4))
 
     @property
     def watertight(self) -> bool:
@@ -67,7 +73,9 @@ def hex_key(across_flats_mm: float = 5.0, long_arm_mm: float = 90.0, short_arm_m
     mesh = trimesh.Trimesh(vertices, np.array(faces), process=True)
     if mesh.volume < 0:
         mesh.invert()
-    return ObjectModel("hexkey", mesh, np.zeros(3), np.array([1.0, 0.0, 0.0]), 6)
+    # Held flat between the pads (flats on the pads), long arm across the fingers, the bend on the
+    # pad so both arms show: the pad centre sits 8 mm along the long arm and 6 mm along the short one.
+    return ObjectModel("hexkey", mesh, np.zeros(3), np.array([1.0, 0.0, 0.0]), 6, _flat_grasp((8.0, 6.0, 0.0)))
 
 
 def spatula(blade_mm: tuple[float, float] = (40.0, 28.0), handle_mm: tuple[float, float] = (90.0, 10.0),
@@ -77,14 +85,15 @@ def spatula(blade_mm: tuple[float, float] = (40.0, 28.0), handle_mm: tuple[float
         box(handle_mm[0], -blade_mm[1] / 2, handle_mm[0] + blade_mm[0], blade_mm[1] / 2))
     mesh = trimesh.creation.extrude_polygon(Polygon(outline.exterior), thickness_mm)
     mesh.apply_translation([0.0, 0.0, -thickness_mm / 2])
-    return ObjectModel("spatula", mesh, np.zeros(3), np.array([1.0, 0.0, 0.0]), 2)
+    return ObjectModel("spatula", mesh, np.zeros(3), np.array([1.0, 0.0, 0.0]), 2,
+                       _flat_grasp((handle_mm[0] - 5.0, 0.0, 0.0)))
 
 
 def peg(diameter_mm: float = 10.0, length_mm: float = 50.0) -> ObjectModel:
     """A round peg along +x; symmetric about its axis, so only the axis direction is observable."""
     mesh = trimesh.creation.cylinder(radius=diameter_mm / 2, height=length_mm, sections=48)
     mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
-    return ObjectModel("peg", mesh, np.zeros(3), np.array([1.0, 0.0, 0.0]), 48)
+    return ObjectModel("peg", mesh, np.zeros(3), np.array([1.0, 0.0, 0.0]), 48, _flat_grasp((0.0, 0.0, 0.0)))
 
 
 BUILTINS = {"hexkey": hex_key, "spatula": spatula, "peg": peg}
@@ -109,11 +118,30 @@ def load_object(name_or_path: str) -> ObjectModel:
         warnings.warn(f"mesh {path.name} is not watertight: using unsigned distance, no free-space check",
                       stacklevel=2)
     centre = np.asarray(loaded.bounds.mean(axis=0))
-    return ObjectModel(path.stem, loaded, centre, _principal_axis(loaded), 1)
+    axes = _principal_axes(loaded)
+    grasp = np.eye(4)
+    grasp[:3, :3] = _FLAT @ axes.T               # longest axis across the fingers, thinnest along the closing axis
+    grasp[:3, 3] = -grasp[:3, :3] @ centre
+    return ObjectModel(path.stem, loaded, centre, axes[:, 0], 1, grasp)
 
 
-def _principal_axis(mesh: trimesh.Trimesh) -> np.ndarray:
-    """Longest direction of the mesh: the axis along which along-axis error is reported."""
+# Object x -> grasp x (across the fingers), object z -> grasp y (closing axis), object y -> grasp -z.
+_FLAT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def _flat_grasp(grasp_point: tuple[float, float, float]) -> np.ndarray:
+    """Object-to-grasp pose that lays the object's xy plane between the pads with ``grasp_point`` centred."""
+    pose = np.eye(4)
+    pose[:3, :3] = _FLAT
+    pose[:3, 3] = -_FLAT @ np.asarray(grasp_point, float)
+    return pose
+
+
+def _principal_axes(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Columns: the mesh's longest, middle and thinnest directions (a right-handed frame)."""
     pts = mesh.vertices - mesh.vertices.mean(axis=0)
     _, _, vt = np.linalg.svd(pts, full_matrices=False)
-    return vt[0] / np.linalg.norm(vt[0])
+    axes = vt.T
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] = -axes[:, 2]
+    return axes

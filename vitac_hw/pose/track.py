@@ -1,0 +1,61 @@
+"""Run the particle filter over a grasp: simulated sequences and recordings go through the same loop."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from vitac_hw.points import GripperModel
+from vitac_hw.pose.field import DistanceField
+from vitac_hw.pose.filter import FilterConfig, Mode, ParticleFilter
+from vitac_hw.pose.objects import ObjectModel
+from vitac_hw.pose.observe import grasp_pivot, observe
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One tracker input: gripper state and raw counts of both pads at time ``t``."""
+
+    t: float
+    ee_pose: np.ndarray
+    opening_mm: float
+    counts: np.ndarray          # (2, rows, cols)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    t: float
+    contacts: int
+    modes: list[Mode]
+    step_s: float               # wall time of predict + update + clustering
+    contact_points: np.ndarray  # (M, 3) base frame, for plots
+
+    @property
+    def best(self) -> np.ndarray | None:
+        """The heaviest mode's pose (None before any mode exists)."""
+        return self.modes[0].pose if self.modes else None
+
+
+def track(readings: Iterable[Reading], obj: ObjectModel, field: DistanceField, prior_pose: np.ndarray,
+          prior_trans_mm: float, prior_rot_deg: float, baseline: np.ndarray, threshold: float,
+          config: FilterConfig | None = None, gripper: GripperModel | None = None, seed: int = 0) -> list[Estimate]:
+    """Estimates after every reading. The prior is a Gaussian around ``prior_pose`` (the planned grasp)."""
+    grip = gripper or GripperModel()
+    pf = ParticleFilter(field, obj.mesh.centroid, config, seed=seed)
+    pf.initialize(prior_pose, prior_trans_mm, prior_rot_deg)
+    out: list[Estimate] = []
+    last_ee = None
+    for r in readings:
+        start = time.perf_counter()
+        if last_ee is not None:
+            pf.predict(r.ee_pose @ np.linalg.inv(last_ee), grasp_pivot(grip, r.ee_pose, r.opening_mm))
+        last_ee = r.ee_pose
+        obs = observe(grip, r.ee_pose, r.opening_mm, np.asarray(r.counts, float) - baseline, threshold,
+                      pf.config.behind_mm)
+        pf.update(obs)
+        modes = pf.modes()
+        out.append(Estimate(r.t, len(obs.contacts), modes, time.perf_counter() - start, obs.contacts))
+    return out

@@ -7,6 +7,7 @@ Drawing uses blitting (only the images are redrawn), which keeps a 16x16 pad wel
 from __future__ import annotations
 
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -28,31 +29,43 @@ class HeatmapView:
 
         self._plt = plt
         n = len(names)
-        self.fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.8), squeeze=False)
+        self.fig, axes = plt.subplots(1, n, figsize=(3.2 * n + 1.2, 3.6), squeeze=False)
         self.axes = axes[0]
         self.images = []
         self.titles = []
+        self.labels: list[str] = []
         for ax, info, name in zip(self.axes, infos, names, strict=True):
             rows, cols = (info.rows, info.cols) if info else (16, 16)
             im = ax.imshow(np.zeros((rows, cols)), vmin=0, vmax=vmax, cmap="inferno", interpolation="nearest",
-                           animated=interactive)
+                           animated=True)
             ax.set_xlabel("sense line (mux channel)")
-            ax.set_ylabel("driven line (74HC595 output)")
+            if ax is self.axes[0]:
+                ax.set_ylabel("driven line (74HC595 output)")
             label = info.pad_id if info and info.pad_id else name
-            self.titles.append(ax.set_title(label, fontsize=9))
+            self.labels.append(label)
+            self.titles.append(ax.set_title(label, fontsize=9, animated=True))
             self.images.append(im)
-        self.fig.colorbar(self.images[-1], ax=list(self.axes), shrink=0.8, label="ADC counts")
+        self.fig.subplots_adjust(left=0.8 / (3.2 * n + 1.2), wspace=0.3, bottom=0.15)
+        self.fig.colorbar(self.images[-1], ax=list(self.axes), shrink=0.9, fraction=0.03, pad=0.02, label="ADC counts")
         self.interactive = interactive
 
     def run(self, multi: MultiStream, seconds: float | None, save: Path | None) -> dict:
-        """Show frames until ``seconds`` pass (or the window closes); optionally save the last view."""
+        """Show frames until ``seconds`` pass (or the window closes); optionally save the last view.
+
+        Only the images and titles are redrawn (blitting over a saved background), which is
+        what keeps several pads above 30 FPS.
+        """
         latest: dict[int, np.ndarray] = {}
         arrived = [0] * len(self.images)
+        rates = [RateMeter() for _ in self.images]
         shown = 0
-        t0 = time.monotonic()
         render_time = 0.0
+        canvas = self.fig.canvas
         if self.interactive:
             self._plt.show(block=False)
+        canvas.draw()
+        background = canvas.copy_from_bbox(self.fig.bbox)
+        t0 = time.monotonic()
         while seconds is None or time.monotonic() - t0 < seconds:
             for tf in _drain(multi):
                 latest[tf.stream] = tf.samples
@@ -60,24 +73,46 @@ class HeatmapView:
             if self.interactive and not self._plt.fignum_exists(self.fig.number):
                 break
             r0 = time.perf_counter()
-            elapsed = max(time.monotonic() - t0, 1e-6)
-            for i, im in enumerate(self.images):
+            now = time.monotonic()
+            canvas.restore_region(background)
+            for i, (im, title) in enumerate(zip(self.images, self.titles, strict=True)):
                 if i in latest:
                     im.set_data(latest[i])
-                self.titles[i].set_text(f"{self.titles[i].get_text().split(' ')[0]}  {arrived[i] / elapsed:.0f} FPS")
-            self.fig.canvas.draw_idle() if self.interactive else self.fig.canvas.draw()
-            self.fig.canvas.flush_events()
+                title.set_text(f"{self.labels[i]}  {rates[i].update(now, arrived[i]):.0f} FPS")
+                im.axes.draw_artist(im)
+                im.axes.draw_artist(title)
+            canvas.blit(self.fig.bbox)
+            canvas.flush_events()
             render_time += time.perf_counter() - r0
             shown += 1
+            # Pace at about 60 Hz: faster than the eye needs, and it leaves the CPU to the readers.
+            wait = max(0.0, (shown / 60.0) - (time.monotonic() - t0))
             if self.interactive:
-                self._plt.pause(0.001)
+                canvas.start_event_loop(max(wait, 0.001))
             else:
-                time.sleep(1 / 60)
+                time.sleep(wait)
         if save is not None:
+            for artist in (*self.images, *self.titles):
+                artist.set_animated(False)
             self.fig.savefig(save, dpi=110)
         self._plt.close(self.fig)
         return {"frames_shown": shown, "render_fps": shown / render_time if render_time else 0.0,
                 "frames_received": arrived, "saved": str(save) if save else None}
+
+
+class RateMeter:
+    """Frames per second over the last second or so, for the title of each pad."""
+
+    def __init__(self, window_s: float = 1.0) -> None:
+        self.window_s = window_s
+        self._marks: deque[tuple[float, int]] = deque()
+
+    def update(self, now: float, count: int) -> float:
+        self._marks.append((now, count))
+        while len(self._marks) > 2 and now - self._marks[1][0] >= self.window_s:
+            self._marks.popleft()
+        t0, c0 = self._marks[0]
+        return (count - c0) / (now - t0) if now > t0 else 0.0
 
 
 def _drain(multi: MultiStream) -> list:

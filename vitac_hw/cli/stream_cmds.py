@@ -183,7 +183,7 @@ def view(
     baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
     seconds: float = typer.Option(None, help="Close after this many seconds (default: until the window closes)."),
     save: Path = typer.Option(None, "--save", help="Headless: render for --seconds (default 2) and save a PNG."),
-    vmax: int = typer.Option(1023, help="Reading shown at full colour."),
+    vmax: int = typer.Option(800, help="Reading shown at full colour (pads saturate near 700)."),
     as_json: bool = typer.Option(False, "--json", help="With --save: print frames shown and render rate."),
 ) -> None:
     """Live heat maps of one or more pads: the operator's feedback screen.

@@ -69,10 +69,10 @@ class DemoPress:
         c = (np.arange(d.cols) - (d.cols - 1) / 2) * d.pitch_mm
         self._u, self._v = np.meshgrid(r, c, indexing="ij")
         self._radius = 0.3 * min(d.active_size_mm)
-        self._sigma = 2.5 * d.pitch_mm
+        self._sigma = 1.3 * d.pitch_mm
 
     def total_force(self, t: float) -> float:
-        return float(3.0 + 2.5 * np.sin(2 * np.pi * t / 3.0))
+        return float(10.0 + 7.0 * np.sin(2 * np.pi * t / 3.0))
 
     def forces(self, t: float) -> np.ndarray:
         ang = 2 * np.pi * t / 4.0

@@ -48,7 +48,7 @@ class Finger:
 
     @property
     def mass_g(self) -> float:
-        return self.mesh.volume / 1000.0 * float(self.spec.print_settings.get("density_g_cm3", 1.21))
+        return float(self.mesh.volume) / 1000.0 * float(self.spec.print_settings.get("density_g_cm3", 1.21))
 
 
 def load_finger_spec(name: str) -> FingerSpec:

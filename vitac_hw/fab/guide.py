@@ -1,0 +1,340 @@
+"""`vitac-hw fab guide`: the whole printable build guide for one pad design, written into one folder.
+
+Entry page ``index.html`` (pad build, from cutting to first light), ``board.html`` (reading-board assembly
+and bring-up), and every file they link: templates (PDF/SVG/DXF), the order map (PNG/JSON/CSV), the BOM
+(JSON/CSV), the finger STL. Pages are written in Markdown and rendered with ``markdown``; the Markdown
+sources stay beside the HTML.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import markdown
+
+from vitac_hw.fab import board_parts, bom, checks, finger, order_map, templates
+from vitac_hw.fab.checks import fmt_ohm
+from vitac_hw.fab.layout import film_polygon, tails, velostat_box
+from vitac_hw.pad.design import PadDesign
+
+STEPS = ("templates", "order map", "finger", "board", "bom", "pages")
+CSS = """body{font-family:system-ui,sans-serif;max-width:60em;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}
+img{max-width:100%;border:1px solid #ddd}table{border-collapse:collapse;margin:.6em 0}
+td,th{border:1px solid #ccc;padding:.2em .5em;font-size:.92em}th{background:#f3f3f3}
+code{background:#f5f5f5;padding:0 .2em}.placeholder{background:#fff4d6;border:1px solid #e0b64c;padding:.6em}
+@media print{a{color:#000}img{page-break-inside:avoid}}"""
+
+
+@dataclass
+class GuideResult:
+    """What the guide wrote and the headline numbers scripts read (``--json``)."""
+
+    out_dir: Path
+    files: list[Path] = field(default_factory=list)
+    bom: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        b = self.bom
+        return {"files": [str(p) for p in self.files], "index": str(self.out_dir / "index.html"),
+                "design": b.get("design"), "bom_cost_usd_per_pad": b.get("bom_cost_usd_per_pad"),
+                "bom_cost_usd_per_finger": b.get("bom_cost_usd_per_finger"),
+                "board_cost_usd": b.get("board_cost_usd"), "board_bom": b.get("board_bom"),
+                "cost_usd_per_hand": b.get("cost_usd_per_hand"),
+                "cost_usd_per_bimanual_set": b.get("cost_usd_per_bimanual_set"),
+                "totals_include_boards": b.get("totals_include_boards"), "warnings": self.warnings}
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join("" if c is None else str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out) + "\n"
+
+
+def _page(title: str, body_md: str) -> str:
+    body = markdown.markdown(body_md, extensions=["tables", "toc", "attr_list", "md_in_html"])
+    return (f"<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
+            f"<style>{CSS}</style></head><body>\n{body}\n</body></html>\n")
+
+
+def _usd(x: float | None) -> str:
+    return "pending (board BOM)" if x is None else f"${x:.2f}"
+
+
+def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD_DIR,
+                progress: Callable[[str], None] | None = None) -> GuideResult:
+    """Write the complete guide for design ``d`` into ``out_dir``; ``progress`` is called once per step."""
+    tick = progress or (lambda step: None)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    res = GuideResult(out_dir)
+    res.files += templates.write_templates(d, out_dir / "templates")
+    tick("templates")
+    res.files += order_map.write_order_map(d, out_dir)
+    tick("order map")
+    fing, paths = finger.write_finger(d, out_dir)
+    res.files += paths
+    tick("finger")
+    board, src = bom.board_summary(kicad_dir, out_dir / "board")
+    if board is None:
+        res.warnings.append(f"board BOM pending: {src.note}")
+    placements = board_parts.read_kicad_pos(src.pos) if src.pos else []
+    if src.bom and src.bom.parent == out_dir / "board":
+        res.files.append(src.bom)
+    if placements:
+        png = out_dir / "board" / "placement.png"
+        board_parts.plot_placement(placements, png)
+        res.files += [png] + ([src.pos] if src.pos.parent == out_dir / "board" else [])
+    tick("board")
+    res.bom = bom.build_bom(d, fing.mass_g, board)
+    res.files += bom.write_bom(res.bom, out_dir)
+    tick("bom")
+    if d.readout.boards > 1:
+        res.warnings.append(f"{d.name} is read by {d.readout.boards} boards ({d.readout.split} split); "
+                            "each board streams its own section")
+    pad_md = pad_page(d, res.bom, fing)
+    board_md = board_page(d, board, src, placements)
+    for name, title, text in (("index", f"Build guide: {d.name}", pad_md), ("board", "Reading board", board_md)):
+        (out_dir / f"{name}.md").write_text(text, encoding="utf-8")
+        (out_dir / f"{name}.html").write_text(_page(title, text), encoding="utf-8")
+        res.files += [out_dir / f"{name}.html", out_dir / f"{name}.md"]
+    tick("pages")
+    res.files = [p.resolve() for p in res.files]
+    return res
+
+
+def _connector_tables(d: PadDesign) -> str:
+    out = []
+    for t in tails(d):
+        kind = "row" if t.kind == "rows" else "column"
+        role = "driven (to the 74HC595 side, board connector ROWS)" if t.kind == "rows" else \
+            "sensed (to the CD74HC4067 side, board connector COLS)"
+        out.append(f"**{t.connector}** (board {t.section + 1}, {role}), leaves the film at edge `{t.edge}`:\n")
+        rows = [[pin + 1, f"{kind} {line}"] for pin, line in enumerate(t.lines)]
+        rows += [[pin + 1, "not connected"] for pin in range(len(t.lines), d.connector.pins)]
+        half = (len(rows) + 1) // 2
+        merged = [a + (rows[half + i] if half + i < len(rows) else ["", ""]) for i, a in enumerate(rows[:half])]
+        out.append(_table(["pin", "thread", "pin", "thread"], merged))
+    return "\n".join(out)
+
+
+def _range(r: dict, key: str) -> str:
+    lo, hi = r[key]
+    return f"{fmt_ohm(lo)} - {fmt_ohm(hi)}"
+
+
+def _check_table(r: dict) -> str:
+    rows = [
+        ["thread continuity (before laminating)", "a pin and its thread's free far end",
+         _range(r, "thread_end_to_end_ohm"), "open (OL): broken thread or joint"],
+        ["adjacent threads, unloaded", "row pin k and row pin k+1 (same for columns)",
+         _range(r, "meter_adjacent_rows_unloaded_ohm"), f"below {fmt_ohm(r['short_below_ohm'])}: threads touch"],
+        ["row to column, unloaded", "any row pin and any column pin", _range(r, "meter_row_to_col_unloaded_ohm"),
+         "OL on one line everywhere: dead line"],
+        ["row to column, unit pressed with ~1 N (a fingertip)", "that unit's row and column pins",
+         _range(r, "meter_row_to_col_pressed_1n_ohm"), "no drop when pressed: thread not touching the Velostat"],
+    ]
+    return _table(["check", "between", "expect", "fault if"], rows)
+
+
+def _set_table(b: dict) -> str:
+    extra = "" if b["totals_include_boards"] else " + boards"
+    rows = [["one hand", b["pads_per_hand"], b["boards_per_hand"], _usd(b["cost_usd_per_hand"]) + extra],
+            ["bimanual set", 2 * b["pads_per_hand"], 2 * b["boards_per_hand"],
+             _usd(b["cost_usd_per_bimanual_set"]) + extra]]
+    return _table(["set", "pads + fingers", "boards", "total"], rows)
+
+
+def pad_page(d: PadDesign, b: dict, f: finger.Finger) -> str:
+    """Markdown of the pad build: files, BOM, then the numbered steps."""
+    r = checks.resistance_ranges(d)
+    light = checks.first_light_counts(d)
+    vb = velostat_box(d).bounds
+    fb = film_polygon(d).bounds
+    a, bb = d.active_size_mm
+    sections = d.sections()
+    nr, nc = r["section_shape"]
+    split_note = ""
+    if d.readout.boards > 1:
+        split_note = (f"\n> **Two sections, two boards.** This pad is more than one board reads (at most 16 lines per "
+                      f"side), so it is built as {d.readout.boards} electrically separate {nr} x {nc} sections split "
+                      f"along {d.readout.split}: " + "; ".join(
+                          f"board {i + 1} reads rows {s[0][0]}-{s[0][-1]}, cols {s[1][0]}-{s[1][-1]}"
+                          for i, s in enumerate(sections)) +
+                      ". Lay the crossing threads across the whole jig, then cut them at the dashed section line "
+                      "so the sections do not touch.\n")
+    con = tails(d)
+    bom_rows = [[x["item"], x["category"], f"{x['quantity']:g} {x['unit']}", f"${x['cost_usd']:.2f}", x["supplier"]]
+                for x in b["lines"]]
+    board_line = ("the reading board costs " + _usd(b["board_cost_usd"]) + " in parts and PCB (see the "
+                  "[board guide](board.html); the Arduino Nano is extra)") if b["board_cost_usd"] is not None else \
+        ("the reading board cost is **pending**: the KiCad BOM does not exist yet. Rebuild this guide once "
+         "`kicad/` holds the board; the totals below then include it")
+    ps = f.spec.print_settings
+    x0, y0, x1, y1 = f.pad_face_xy
+    corner = next(u for u in order_map.unit_table(d) if u["row"] == 0 and u["col"] == 0)
+    return f"""# Build guide: {d.name} tactile pad
+
+{d.rows} x {d.cols} units at {d.pitch_mm:g} mm pitch ({d.pitch_mm ** 2:.2f} mm^2 per unit), active area
+{a:g} x {bb:g} mm, about {d.thickness_mm:g} mm thick: a Velostat film between {d.rows} driven (row) and {d.cols}
+sensed (column) stainless threads, laminated with 3M 468MP adhesive and polyimide film on both faces, mounted on a
+TPU fin-ray finger. Generated from the design file by `vitac-hw fab guide`; every size below comes from it.
+{split_note}
+**Files:** [templates.pdf](templates/templates.pdf) (print at 100 %) · SVG and DXF for a laser or blade cutter
+in `templates/` · [order-map.png](order-map.png), [order-map.json](order-map.json), [order-map.csv](order-map.csv)
+· [bom.csv](bom.csv), [bom.json](bom.json) · [finger.stl](finger.stl) · [board guide](board.html)
+
+## Bill of materials
+
+Per pad: **${b['bom_cost_usd_per_pad']:.2f}** in materials, finger ${b['bom_cost_usd_per_finger']:.2f}; {board_line}.
+
+{_table(["item", "for", "quantity per pad", "cost", "supplier"], bom_rows)}
+{_set_table(b)}
+Prices are single-unit estimates from `fabrication/bom/*.toml`; edit them and rebuild.
+
+## 1. Print and check the templates
+
+Print [templates.pdf](templates/templates.pdf) with scaling off ("actual size", 100 %). Measure the 50 mm bar
+on each page: it must be 50.0 mm. For a laser, use the SVG or DXF files (millimetres): **red = cut,
+blue = engrave/mark, black = notes (do not cut)**.
+
+![Velostat template](templates/velostat.png)
+
+## 2. Cut the layers
+
+| layer | count | size |
+|---|---|---|
+| Velostat | 1 | {vb[2] - vb[0]:.2f} x {vb[3] - vb[1]:.2f} mm |
+| polyimide, contact side | 1 | {fb[2] - fb[0]:.2f} x {fb[3] - fb[1]:.2f} mm overall, with {len(con)} tails |
+| polyimide, finger side | 1 | same outline |
+| 468MP adhesive | 2 | {d.templates.adhesive_inset_mm:g} mm inside the polyimide outline |
+| thread jig | 1 | acrylic or stiff card, notches at {d.pitch_mm:g} mm |
+
+![Polyimide film](templates/polyimide-contact.png)
+
+## 3. Layering: the row side
+
+1. Lay the Velostat in the inner engraved rectangle of the [jig](templates/jig.png).
+2. Wrap {d.rows} row threads ({d.thread.type}, {d.thread.diameter_mm:g} mm) through the vertical notch pairs,
+   row 0 at the notch marked `r0`. Keep them taut and straight over the Velostat; leave
+   {d.tail_length_mm:g} mm plus 10 mm extra beyond the film edge for the tail.
+3. Press one adhesive piece over the threads and the Velostat (roll it, no bubbles): the adhesive keeps every
+   thread in contact with the Velostat, which the readings depend on.
+4. Lay the contact-side polyimide on the adhesive, aligned with the engraved outline.
+
+![Jig](templates/jig.png)
+
+## 4. Flip: the column side
+
+Flip the laminate left to right (about the vertical jig axis; the paper builds rows first, then flips for the
+columns) and put it back in the jig: the row threads now appear mirrored (row 0 at the `r{d.rows - 1}` notch),
+while every column position keeps its notch. Repeat with {d.cols} column threads through the horizontal notch
+pairs (`c0` marked), the second adhesive piece and the finger-side polyimide. The column tails leave from the
+edge that was on the left before flipping. Seen from the contact side, row threads run vertically and column
+threads horizontally on the jig drawing.
+
+## 5. Thread alignment and connectors
+
+Cut the threads at the jig, keeping the tails. Route each bundle along its film tail without crossing
+threads, so pin order matches thread order, and fix each thread to its connector pin; secure the joints with
+adhesive (as the paper does). **Pin 1 carries the lowest-numbered thread** of its bundle:
+
+{_connector_tables(d)}
+The [order map](order-map.png) shows each connector's pin 1 on the finger.
+
+## 6. Continuity and short checks (multimeter)
+
+Measure on the connector pins before plugging the pad in. The ranges are the 5-95 % spread of simulated pads
+(`vitac_hw.pad.physics`, with thread resistance {d.thread.ohm_per_m:g} Ohm/m from the design); a meter on the
+assembled pad reads the whole resistor network, not one unit.
+
+{_check_table(r)}
+For reference, one unit alone is {fmt_ohm(r['unit_unloaded_alone_ohm'][0])} - {fmt_ohm(r['unit_unloaded_alone_ohm'][1])}
+unloaded (1/g_leak) and {fmt_ohm(r['unit_1n_alone_ohm'][0])} - {fmt_ohm(r['unit_1n_alone_ohm'][1])} at 1 N; the sneak
+paths through the other {nr * nc - 1} units of its section put the meter reading lower.
+
+## 7. Print the finger and mount the pad
+
+Print [finger.stl](finger.stl) ({f.length_mm:.1f} mm from the base, {f.width_mm:.1f} mm wide, about {f.mass_g:.0f} g):
+
+{_table(["setting", "value"], [[k.replace("_", " "), v] for k, v in ps.items()])}
+![Finger](finger.png)
+
+The contact face has a {f.spec.shape['pocket_depth_mm']:g} mm pocket of exactly the pad outline
+(x {x0:.2f} to {x1:.2f} mm, y {y0:.2f} to {y1:.2f} mm in the finger frame). Glue the pad into it finger-side film
+down, contact-side film toward the object, with the corner of unit (0, 0) at x = {corner['x_mm']:.2f},
+y = {corner['y_mm']:.2f} mm (row 0 toward the finger base, as on the order map) and the tails toward the base.
+
+![Unit order map](order-map.png)
+
+## 8. First light
+
+Connect each rows connector to the board's ROWS connector and each columns connector to COLS with a same-side
+(type A) FFC, so pin 1 meets pin 1 ({', '.join(f'{t.connector} to board {t.section + 1}' for t in con)}).
+Then:
+
+    vitac-hw info --port /dev/ttyUSB0
+    vitac-hw view --port /dev/ttyUSB0
+
+An idle pad streams about {light['idle_counts'][0]:.0f}-{light['idle_counts'][1]:.0f} counts per unit
+(plus the ADC offset); a 1 N press on one unit reads about {light['pressed_1n_counts'][0]:.0f}-
+{light['pressed_1n_counts'][1]:.0f} of {light['full_scale']}. Press the corner at unit (0, 0): cell 0 must light.
+If a mirrored corner lights instead, a cable is reversed (pin 1 on pin {d.connector.pins}) or the pad is
+mounted flipped. Try the whole flow without hardware on a simulated board: `vitac-hw view --port sim://pad1`.
+
+## 9. Dead lines
+
+A broken thread shows as a whole row or column that never responds. Run the calibration tool's dead-line
+check (`vitac-hw calibrate --help`), then confirm with the meter (step 6): an open thread reads OL from its pin.
+Re-seat the connector joint or replace the thread; a pad with a dead line still works, with that line masked.
+"""
+
+
+def board_page(d: PadDesign, board: dict | None, src: board_parts.BoardSources,
+               placements: list[board_parts.Placement]) -> str:
+    """Markdown of the board assembly and bring-up checklist (a placeholder until the KiCad BOM exists)."""
+    if board is None:
+        body = (f'<div class="placeholder" markdown="1">\n**Board BOM pending.** {src.note}. This page fills '
+                "itself from the KiCad BOM and position file (`kicad/`, exported with kicad-cli) the next time "
+                "`vitac-hw fab guide` runs.\n</div>\n")
+    else:
+        parts = [board_parts.BoardPart(tuple(p["refs"]), p["value"], p["footprint"], p["qty"], p["dnp"],
+                                       p["unit_usd"], p["note"]) for p in board["parts"]]
+        pos = {p.ref: p for p in placements}
+        rows = []
+        for step, part, why in board_parts.solder_order(parts):
+            where = "; ".join(f"{ref} ({pos[ref].x_mm:.1f}, {pos[ref].y_mm:.1f}) {pos[ref].rot_deg:g} deg "
+                              f"{pos[ref].side}" for ref in part.refs if ref in pos) or "see PCB"
+            rows.append([step, " ".join(part.refs), part.value, part.footprint.split(":")[-1], part.qty, where, why])
+        unpriced = ", ".join(board["unpriced_refs"]) or "none"
+        extra = board.get("not_included") or {}
+        body = (f"Source: `{Path(board['source']).name}` ({src.note}). Parts and PCB: **${board['cost_usd']:.2f}** "
+                f"per board (PCB ${board['pcb_usd']:.2f}; unpriced: {unpriced})"
+                + (f"; not included: {extra.get('item')} (~${float(extra.get('price', 0)):.2f})" if extra else "")
+                + ".\n\n## Solder order\n\nLowest and finest parts first; positions from the KiCad position file "
+                "(mm, KiCad coordinates).\n\n"
+                + _table(["step", "refs", "value", "footprint", "qty", "where (x, y) rotation side", "why"], rows))
+        if placements:
+            body += "\n![Placement](board/placement.png)\n"
+    nr, nc = d.sections()[0][0], d.sections()[0][1]
+    return f"""# Reading board: assembly and bring-up
+
+One board reads one {len(nr)} x {len(nc)} section ({d.readout.boards} board(s) for {d.name}): an Arduino Nano,
+two 74HC595 shift registers driving the rows and a CD74HC4067 mux selecting the sensed column, pulled down by
+the 10 kOhm reference resistor into A0. Pin map: `kicad/pinmap.toml`.
+
+{body}
+
+## Bring-up checklist
+
+1. Inspect every joint under magnification; check pin 1 of each IC and that the FFC latches open and close.
+2. Unpowered, measure 5 V to GND: no short (the reading settles above a few kOhm as the capacitors charge).
+3. Plug in the Nano and flash the firmware (see `docs/firmware.md`).
+4. `vitac-hw info --port /dev/ttyUSB0`: the board answers with its firmware version, rows x cols and pad id.
+5. Streaming test **without a pad**: `vitac-hw view --port /dev/ttyUSB0`. Every unit reads near 0 (the pull-down
+   holds A0 low; a few counts of offset). A unit stuck high means a short on the sense path.
+6. Streaming test **with the pad**: idle readings of a few counts, a press lights the pressed unit where the
+   [order map](order-map.png) says. Then continue with step 8 of the [pad guide](index.html).
+"""

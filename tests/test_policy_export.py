@@ -195,6 +195,40 @@ def test_a_calibration_function_sees_each_pads_counts(tmp_path):
 
     plain = episode_from_recording(Recording(tmp_path / "c.vtrec")).data["tactile"]
     calibrated = episode_from_recording(Recording(tmp_path / "c.vtrec"), EpisodeOptions(calibrate=calibrate))
-    assert seen == {0: (37, 16, 16), 1: (169, 16, 16)}
+    assert seen == {0: plain.shape[:1] + (16, 16), 1: plain.shape[:1] + (16, 16)}
     expected = np.log1p(np.rint(plain * 1023)) + 10 * np.arange(2)[None, :, None, None]
     assert np.allclose(calibrated.data["tactile"], expected, atol=1e-5)
+
+
+def _calibration(pad: str):
+    from vitac_hw.calibration.record import Calibration
+
+    ones = np.ones((16, 16))
+    dead = np.zeros((16, 16), bool)
+    dead[3, 4] = True
+    return Calibration(pad=pad, meta={}, baseline_counts=5 * ones, noise_lsb=ones, drift_lsb_per_min=0 * ones,
+                       adc_shift_lsb=0.0, a=np.log(20.0) * ones, b1=ones, psi=np.log(9.0) * ones, b2=0.2, k=6.0,
+                       f_min=0.1 * ones, f_max=12 * ones, log_gain=0 * ones, dead=dead)
+
+
+def test_calibrated_export_applies_each_streams_record(tmp_path):
+    rec = tmp_path / "c.vtrec"
+    write_recording(rec, 1.13)
+    cals = [_calibration("left-pad"), _calibration("right-pad")]
+    dirs = [c.save(tmp_path / c.pad).parent for c in cals]
+    out = tmp_path / "cal.zarr"
+    proc = run("export", "-r", str(rec), "--out", str(out), "-c", str(dirs[0]), "-c", str(dirs[1]))
+    assert proc.returncode == 0, proc.stderr
+    _, data = _plain_zarr(out)
+    from vitac_hw.io.recording import Recording
+    from vitac_hw.policy.episode import episode_from_recording
+
+    counts = np.rint(episode_from_recording(Recording(rec)).data["tactile"] * 1023)
+    for pad in (0, 1):
+        expected = np.stack([cals[pad].apply(frame).normalized for frame in counts[:, pad]])
+        assert np.allclose(data["tactile"][:, pad], expected, atol=1e-6)
+        assert (data["tactile"][:, pad, 3, 4] == 0).all()                        # the dead unit
+        assert (data["tactile"][counts[:, pad, 0, 0] <= 5, pad] == 0).all()      # at or below baseline
+        assert data["tactile"][:, pad].max() > 0
+    bad = run("export", "-r", str(rec), "--out", str(tmp_path / "bad.zarr"), "-c", str(dirs[0]))
+    assert bad.returncode == 2 and "2 tactile streams but 1 calibration(s)" in bad.stderr

@@ -6,6 +6,7 @@ import os
 import shutil
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +21,15 @@ from vitac_hw.pad.design import DesignError, load_design
 from vitac_hw.pad.geometry import pad_geometry
 from vitac_hw.points import GripperModel
 from vitac_hw.policy.align import RULES
+from vitac_hw.policy.calibrated import calibrated_feature
 from vitac_hw.policy.dataset import ReplayBufferWriter
 from vitac_hw.policy.episode import EpisodeOptions, episode_from_recording
 from vitac_hw.policy.observation import ObservationBuilder
 from vitac_hw.policy.scene import WORKSPACE, make_scene
 from vitac_hw.policy.transforms import Binarize, Pool
+
+FEATURE_RAW = "raw ADC count / 1023"
+FEATURE_CALIBRATED = "calibrated force / pad saturation onset, clipped to 0..1"
 
 
 @app.command("export")
@@ -37,11 +42,14 @@ def export(
     finger_base_mm: float = typer.Option(0.0, help="Finger base offset along the approach axis, mm."),
     pool: int = typer.Option(1, help="Resolution ablation: pool k x k blocks (2: 16x16 -> 8x8, 4: -> 4x4)."),
     binarize: float = typer.Option(None, help="Binarization ablation: 1 above this reading, else 0."),
+    calibration: list[str] = typer.Option(None, "--calibration", "-c", help="Calibration record (pad name or "
+                                          "directory) per stream, in stream order; default: raw counts / 1023."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output store."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Export recordings to one zarr dataset: tactile frames, their age, and tactile points, gripper and joint
-    state when the recording has those events. Readings are raw counts / 1023 (no calibration applied)."""
+    state when the recording has those events. Readings are calibrated with --calibration (force over the pad's
+    saturation onset, 0..1), otherwise raw counts / 1023."""
     if rule not in RULES:
         fail(f"--rule must be one of {', '.join(RULES)}, got {rule!r}")
     try:
@@ -52,8 +60,10 @@ def export(
     options = EpisodeOptions(rate_hz=rate, rule=rule, geometry=geometry, finger_base_mm=finger_base_mm,
                              transforms=transforms)
     recordings = [Recording(p) for p in recording]
+    calibrations = _load_calibrations(calibration or [])
     attrs = {"producer": "vitac-hw export", "rate_hz": rate, "rule": rule, "pad_design": geometry.design.name,
-             "pool": pool, "binarize": binarize, "feature": "raw ADC count / 1023", "units": "mm, s",
+             "pool": pool, "binarize": binarize, "feature": FEATURE_CALIBRATED if calibrations else FEATURE_RAW,
+             "calibrations": [c.pad for c in calibrations], "units": "mm, s",
              "recordings": [str(p) for p in recording]}
     summaries = []
     writer = ReplayBufferWriter(out, overwrite=overwrite, attrs=attrs)
@@ -63,7 +73,11 @@ def export(
             task = progress.add_task("exporting", total=len(recordings))
             for rec in recordings:
                 progress.update(task, description=f"exporting {rec.path.name}")
-                episode = episode_from_recording(rec, options)
+                if calibrations:
+                    episode_options = replace(options, calibrate=calibrated_feature(rec, calibrations))
+                else:
+                    episode_options = options
+                episode = episode_from_recording(rec, episode_options)
                 writer.add_episode(episode.data)
                 summaries.append(episode.summary)
                 progress.advance(task)
@@ -78,6 +92,15 @@ def export(
     else:
         console.print(f"wrote {out}: {len(summaries)} episode(s), {writer.n_steps} steps, keys "
                       f"{', '.join(summaries[0]['keys'])}")
+
+
+def _load_calibrations(names: list[str]) -> list:
+    """Calibration records, imported only when asked for so export works without the calibration package."""
+    if not names:
+        return []
+    from vitac_hw.calibration.record import Calibration
+
+    return [Calibration.load(n) for n in names]
 
 
 @bench_app.command("policy")

@@ -36,7 +36,12 @@ Calibrate = Callable[[int, np.ndarray], np.ndarray]
 
 @dataclass(frozen=True)
 class EpisodeOptions:
-    """How recordings become episodes. Without ``calibrate`` the feature is the raw count / 1023."""
+    """How recordings become episodes. Without ``calibrate`` the feature is the raw count / 1023.
+
+    ``calibrate(stream_id, counts)`` gets the stream's counts already on the policy clock,
+    (ticks, rows, cols) float (interpolated counts under the ``linear`` rule), and returns the
+    calibrated frames of the same shape: only the frames the episode uses are calibrated.
+    """
 
     rate_hz: float = POLICY_RATE_HZ
     rule: str = "latest"
@@ -59,8 +64,8 @@ class _Series:
     values: np.ndarray
 
 
-def _tactile_series(rec: Recording, options: EpisodeOptions) -> tuple[list[_Series], list[dict[str, Any]]]:
-    series, stats = [], []
+def _tactile_series(rec: Recording, options: EpisodeOptions) -> tuple[list[_Series], list[dict[str, Any]], list[int]]:
+    series, stats, ids = [], [], []
     g = options.geometry
     for sid in rec.stream_ids():
         decoded: DecodedStream = rec.decode(sid)
@@ -73,18 +78,14 @@ def _tactile_series(rec: Recording, options: EpisodeOptions) -> tuple[list[_Seri
                             f"has {g.rows}x{g.cols} units; pass the matching --pad-design")
         board_s = check_times(decoded.board_seconds(), decoded.frames, f"{name} board clock")
         clock = fit_clock(board_s, decoded.host_time)
-        counts = decoded.batch.samples
-        if options.calibrate is not None:
-            values = np.asarray(options.calibrate(sid, counts), np.float32)
-        else:
-            values = counts.astype(np.float32) / np.float32(FULL_SCALE)
-        series.append(_Series(name, clock(board_s), values))
+        series.append(_Series(name, clock(board_s), decoded.batch.samples.astype(np.float32)))
         stats.append({"stream": sid, "frames": decoded.frames, "fps": round(decoded.fps(), 2),
                       "clock_drift_ppm": round(clock.drift_ppm, 1), "crc_errors": decoded.counters.crc_errors,
                       "dropped": decoded.counters.dropped})
+        ids.append(sid)
     if not series:
         raise UserError(f"{rec.path.name}: the recording holds no tactile streams")
-    return series, stats
+    return series, stats, ids
 
 
 def _float_list(value: Any, n: int | None, what: str) -> np.ndarray:
@@ -129,7 +130,7 @@ def _joint_series(rec: Recording) -> _Series | None:
 def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None) -> Episode:
     """Decode, clock-align and assemble one recording; see the module docstring for keys and rules."""
     opt = options or EpisodeOptions()
-    tactile, stats = _tactile_series(rec, opt)
+    tactile, stats, stream_ids = _tactile_series(rec, opt)
     grippers = _gripper_series(rec)
     joints = _joint_series(rec)
     if grippers:
@@ -142,7 +143,8 @@ def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None
     ticks = policy_ticks([s.times for s in tactile], opt.rate_hz, start_after=[s.times for s in event_series])
 
     aligned = [align(s.times, s.values, ticks, opt.rule, s.name) for s in tactile]
-    frames = np.stack([a.values for a in aligned], axis=1)
+    readings = [_reading(sid, a.values, opt) for sid, a in zip(stream_ids, aligned, strict=True)]
+    frames = np.stack(readings, axis=1)
     ages = np.stack([a.age_s for a in aligned], axis=1).astype(np.float32)
     data: dict[str, np.ndarray] = {"timestamp": ticks}
 
@@ -162,8 +164,7 @@ def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None
         for k in range(ticks.size):
             fingers = {a: model.finger_poses(pose[k, i], float(opening[k, i])) for i, a in enumerate(arms)}
             finger_poses = [fingers[i // 2][i % 2] for i in range(len(tactile))]
-            raw = [a.values[k] for a in aligned]
-            points.append(tactile_rows(raw, finger_poses, opt.geometry, opt.transforms))
+            points.append(tactile_rows([r[k] for r in readings], finger_poses, opt.geometry, opt.transforms))
         data["gripper_pose"] = pose.astype(np.float32)
         data["gripper_opening"] = opening.astype(np.float32)
         data["tactile_points"] = np.stack(points).astype(np.float32)
@@ -176,6 +177,16 @@ def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None
                "mean_tactile_age_ms": round(float(ages.mean()) * 1e3, 2),
                "streams": stats, "keys": sorted(data)}
     return Episode(data, summary)
+
+
+def _reading(stream_id: int, counts: np.ndarray, opt: EpisodeOptions) -> np.ndarray:
+    """The feature of the aligned (ticks, rows, cols) counts: calibrated, or counts / 1023."""
+    if opt.calibrate is None:
+        return counts / np.float32(FULL_SCALE)
+    values = np.asarray(opt.calibrate(stream_id, counts), np.float32)
+    if values.shape != counts.shape:
+        raise UserError(f"calibration of stream {stream_id} returned shape {values.shape} for {counts.shape} frames")
+    return values
 
 
 def _transform(frame: np.ndarray, opt: EpisodeOptions) -> np.ndarray:

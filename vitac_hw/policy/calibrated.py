@@ -1,0 +1,48 @@
+"""The calibrated tactile feature for export: each stream's counts through its pad's calibration record.
+
+The feature is :class:`vitac_hw.calibration.record.Calibration`'s ``normalized`` output: force
+over the pad's saturation onset, clipped to [0, 1]; dead units read 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vitac_hw.errors import UserError
+from vitac_hw.io.recording import Recording
+from vitac_hw.policy.episode import Calibrate
+
+if TYPE_CHECKING:  # only the type: export without --calibration does not need the calibration package
+    from vitac_hw.calibration.record import Calibration
+
+
+def calibrated_feature(rec: Recording, calibrations: Sequence[Calibration]) -> Calibrate:
+    """A ``calibrate`` function for :class:`EpisodeOptions`: stream ``i`` uses ``calibrations[i]``.
+
+    Refuses a recording whose stream count differs, or whose boards reported (in the recording's
+    ``info`` event) a pad id other than the calibration's.
+    """
+    ids = rec.stream_ids()
+    if len(ids) != len(calibrations):
+        raise UserError(f"{rec.path.name} has {len(ids)} tactile streams but {len(calibrations)} calibration(s) "
+                        "were given: pass one --calibration per stream, in stream order")
+    by_stream = dict(zip(ids, calibrations, strict=True))
+    infos = rec.events("info")
+    boards = infos[0][1].get("boards") if infos else None
+    if isinstance(boards, list):
+        for sid, board in zip(ids, boards, strict=False):
+            if isinstance(board, dict):
+                cal = by_stream[sid]
+                cal.check_board(str(board.get("pad_id") or ""), int(board.get("rows", cal.shape[0])),
+                                int(board.get("cols", cal.shape[1])))
+
+    def calibrate(stream_id: int, counts: np.ndarray) -> np.ndarray:
+        # One frame at a time: the cross-talk inverse under Calibration.apply sums each sense line
+        # over the first axis, which is only the driven-line axis for a single (rows, cols) frame.
+        cal = by_stream[stream_id]
+        return np.stack([cal.apply(frame).normalized for frame in counts])
+
+    return calibrate

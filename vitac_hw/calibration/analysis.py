@@ -1,0 +1,298 @@
+"""From the session's captured points to a :class:`Calibration` and its quality figures.
+
+This is the "fit" step of the session, kept apart from the capture so that it can be
+rerun on a journal without touching the bench, and so tests can reach it directly.
+
+- Drift: each press carries its own no-load baseline; its offset from the reference
+  baseline is the readout drift at that time.
+- ADC offset: from the unpressed units on loaded lines (normalize.estimate_adc_shift).
+- Units: joint segmented fit of the loading branches, hysteresis from the unloading one.
+- Gains: each unit's response under the block tip (uniform pressure, so a known force
+  per fully covered unit) against the pad-wide curve.
+- Checks on data not used for fitting: held-out unit presses (force error), a second
+  pass over the blocks (consistency before/after), and multi-contact presses (cross-talk).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vitac_hw.calibration.fit import Press, UnitFit, fit_units, hysteresis, pad_shape
+from vitac_hw.calibration.normalize import (
+    block_sums,
+    coefficient_of_variation,
+    conductance_us,
+    delta_conductance_us,
+    drift_shift,
+    estimate_adc_shift,
+    find_dead,
+    log_response,
+    naive_conductance_us,
+)
+from vitac_hw.calibration.record import Calibration
+from vitac_hw.calibration.session import Point, SessionConfig
+from vitac_hw.pad.design import load_design
+from vitac_hw.sim.indenter import tip_footprint
+
+FULL_COVER = 0.98        # a unit counts as under the tip when it carries 98 % of a fully covered cell's force
+SHIFT_MIN_FORCE_N = 6.0  # presses heavy enough to dim their line measurably fix the ADC offset
+GAIN_MIN_FORCE_N = 0.04  # per-unit block force below which a gain sample is mostly noise
+
+
+@dataclass
+class Analysis:
+    """The calibration plus everything the report and the metrics need."""
+
+    calibration: Calibration
+    presses: dict[int, list[Point]]
+    block_loads: dict[float, dict[str, np.ndarray]] = field(default_factory=dict)
+    verify: dict[str, np.ndarray] = field(default_factory=dict)
+    check: dict[str, np.ndarray] = field(default_factory=dict)
+    unit_data: dict[tuple[int, int], dict[str, np.ndarray]] = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+
+
+def tip_share(tips: list[list[float]], rows: int, cols: int, pitch: float) -> np.ndarray:
+    """Share of the gauge force each unit carries under the mounted tips (sum over tips of unit-force maps)."""
+    out = np.zeros((rows, cols))
+    for r, c, radius in tips:
+        out += tip_footprint(r, c, radius, rows, cols, pitch)
+    return out / max(len(tips), 1)
+
+
+def _by_press(points: list[Point]) -> dict[int, list[Point]]:
+    out: dict[int, list[Point]] = {}
+    for p in points:
+        out.setdefault(p.press, []).append(p)
+    return out
+
+
+def block_response_ratio(points: list[Point], rows: int, cols: int, config: SessionConfig,
+                         pitch: float | None = None) -> np.ndarray:
+    """Each unit's best response to the heaviest block load over the typical covered unit (NaN: never covered)."""
+    pitch = pitch or load_design().pitch_mm
+    best = np.full((rows, cols), np.nan)
+    heaviest = max(config.loads)
+    for pts in _by_press(points).values():
+        base = next(p for p in pts if p.level == -1)
+        for p in pts:
+            if p.level < 0 or p.target_n != heaviest:
+                continue
+            share = tip_share(p.tips, rows, cols, pitch)
+            covered = share >= FULL_COVER * share.max()
+            delta = delta_conductance_us(p.counts, base.counts)
+            typical = np.median(delta[covered])
+            if typical <= 0:
+                continue
+            ratio = np.where(covered, delta / typical, np.nan)
+            best = np.fmax(best, ratio)
+    return best
+
+
+def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) -> Analysis:
+    """Fit everything from the captured points; ``truth`` (a sim rig's PadParams) adds the error figures."""
+    presses = _by_press(points)
+    ref = presses[0][0]
+    rows, cols = ref.counts.shape
+    pitch = load_design().pitch_mm
+    ratio = block_response_ratio([p for p in points if p.step == "blocks"], rows, cols, config, pitch)
+    dead, dead_rows, dead_cols = find_dead(ratio)
+    alive = ~dead
+    base_of = {k: next(p for p in v if p.level == -1) for k, v in presses.items()}
+    drift_of = {k: drift_shift(b.counts, ref.counts, alive) for k, b in base_of.items()}
+    t_base = np.array([base_of[k].t_s for k in sorted(base_of)])
+    d_base = np.array([drift_of[k] for k in sorted(base_of)])
+
+    def drift_at(t: float) -> float:
+        """Readout drift between two no-load baselines, interpolated in time."""
+        return float(np.interp(t, t_base, d_base))
+
+    # ADC offset from heavy single-unit presses
+    pairs = []
+    for k, pts in presses.items():
+        for p in pts:
+            if p.step == "units" and p.level >= 0 and p.force_n >= SHIFT_MIN_FORCE_N:
+                pressed = tip_share(p.tips, rows, cols, pitch) > 0
+                pairs.append((base_of[k].counts, p.counts, pressed, drift_of[k], drift_at(p.t_s)))
+    shift = estimate_adc_shift(pairs)
+
+    def delta(p: Point) -> np.ndarray:
+        base = base_of[p.press].counts
+        return conductance_us(p.counts, shift + drift_at(p.t_s)) - conductance_us(base, shift + drift_of[p.press])
+
+    # unit fits: loading branch of every press, unloading branch for hysteresis
+    n_load = len(config.unit_forces)
+    fit_presses, unloads, unit_data = [], {}, {}
+    for k, pts in presses.items():
+        if pts[0].step != "units":
+            continue
+        r, c = (int(round(x)) for x in pts[0].tips[0][:2])
+        load = [p for p in pts if 0 <= p.level < n_load]
+        f = np.array([p.force_n for p in load])
+        y = np.array([log_response(delta(p))[r, c] for p in load])
+        fit_presses.append(Press(r, c, f, y))
+        d = unit_data.setdefault((r, c), {"force": [], "y": [], "counts": [], "unload_force": [], "unload_y": [],
+                                          "unload_counts": []})
+        d["force"] += f.tolist()
+        d["y"] += y.tolist()
+        d["counts"] += [p.counts[r, c] - base_of[k].counts[r, c] for p in load]
+        unload = [p for p in pts if p.level >= n_load]
+        if unload:
+            uf = np.array([p.force_n for p in unload])
+            uy = np.array([log_response(delta(p))[r, c] for p in unload])
+            unloads[(r, c)] = (uf, uy)
+            d["unload_force"] += uf.tolist()
+            d["unload_y"] += uy.tolist()
+            d["unload_counts"] += [p.counts[r, c] - base_of[k].counts[r, c] for p in unload]
+    fits = fit_units(fit_presses)
+    for u in fits:
+        if (u.row, u.col) in unloads:
+            u.hysteresis = hysteresis(u, *unloads[(u.row, u.col)])
+    shape = pad_shape(fits)
+    unit_data = {key: {n: np.asarray(v) for n, v in d.items()} for key, d in unit_data.items()}
+
+    # equilibration gains from the block loads
+    samples: dict[tuple[int, int], list[float]] = {}
+    block_loads: dict[float, dict[str, list]] = {}
+    for k, pts in presses.items():
+        if pts[0].step != "blocks":
+            continue
+        share = tip_share(pts[0].tips, rows, cols, pitch)
+        covered = (share >= FULL_COVER * share.max()) & alive
+        for p in pts:
+            if p.level < 0:
+                continue
+            f_unit = share * p.force_n
+            y = log_response(delta(p))
+            ok = covered & np.isfinite(y) & (f_unit >= GAIN_MIN_FORCE_N)
+            resid = y - shape.predict(np.maximum(f_unit, 1e-9))
+            for r, c in zip(*np.nonzero(ok), strict=True):
+                samples.setdefault((int(r), int(c)), []).append(float(resid[r, c]))
+            bl = block_loads.setdefault(p.target_n, {"raw": [], "press": []})
+            bl["raw"].append(p.counts - base_of[k].counts)
+            bl["press"].append(k)
+    log_gain = np.full((rows, cols), np.nan)
+    for (r, c), v in samples.items():
+        log_gain[r, c] = float(np.median(v))
+    a = shape.a + np.nan_to_num(log_gain)   # a unit never fully under the block tip gets the pad's typical gain
+    b1 = np.full((rows, cols), shape.b1)
+    psi = np.full((rows, cols), shape.psi)
+    f_min = np.full((rows, cols), shape.f_min)
+    f_max = np.full((rows, cols), shape.f_max)
+    for u in fits:   # characterized units use their own curve
+        a[u.row, u.col], b1[u.row, u.col], psi[u.row, u.col] = u.a, u.b1, u.psi
+        f_min[u.row, u.col], f_max[u.row, u.col] = u.f_min, u.f_max
+    a[dead] = np.nan
+    times = np.array([base_of[k].t_s for k in sorted(base_of)])
+    base_stack = np.stack([base_of[k].counts for k in sorted(base_of)])
+    drift = np.polyfit(times / 60.0, base_stack.reshape(len(times), -1), 1)[0].reshape(rows, cols) \
+        if len(times) > 2 else np.zeros((rows, cols))
+    cal = Calibration(
+        pad=config.pad, meta={**meta, "date": meta.get("date") or time.strftime("%Y-%m-%d")},
+        baseline_counts=ref.counts, noise_lsb=ref.counts_sd, drift_lsb_per_min=drift, adc_shift_lsb=shift,
+        a=a, b1=b1, psi=psi, b2=shape.b2, k=shape.k, f_min=f_min, f_max=f_max, log_gain=log_gain, dead=dead,
+        unit_fits=fits, pad_fit=shape)
+    an = Analysis(cal, presses, unit_data=unit_data)
+    for load, bl in block_loads.items():
+        raw = np.stack(bl["raw"])
+        force = np.stack([cal.apply(presses[k][1 + list(config.loads).index(load)].counts, base_of[k].counts).force_n
+                          for k in bl["press"]])
+        an.block_loads[load] = _block_table(raw, force, presses, bl["press"], config, dead)
+    an.verify = _verify(presses, base_of, cal, config, dead)
+    an.check = _check(presses, base_of, cal, fits)
+    an.metrics = _metrics(an, presses, shift, drift_at, dead_rows, dead_cols, truth)
+    cal.metrics = an.metrics
+    return an
+
+
+def _block_table(raw: np.ndarray, force: np.ndarray, presses, press_ids, config, dead) -> dict[str, np.ndarray]:
+    """Block sums for the block under the tip of each press: before (counts) and after (N) normalization."""
+    b = config.block
+    n_br, n_bc = raw.shape[1] // b, raw.shape[2] // b
+    before, after = np.full((n_br, n_bc), np.nan), np.full((n_br, n_bc), np.nan)
+    dead_blocks = block_sums(dead.astype(float), b) > 0
+    for i, k in enumerate(press_ids):
+        r, c = presses[k][0].tips[0][:2]
+        br, bc = int(round(r - (b - 1) / 2)) // b, int(round(c - (b - 1) / 2)) // b
+        if not dead_blocks[br, bc]:
+            before[br, bc] = block_sums(raw[i], b)[br, bc]
+            after[br, bc] = block_sums(force[i], b)[br, bc]
+    return {"before": before, "after": after}
+
+
+def _verify(presses, base_of, cal: Calibration, config: SessionConfig, dead) -> dict[str, np.ndarray]:
+    ids = [k for k, v in presses.items() if v[0].step == "verify"]
+    if not ids:
+        return {}
+    raw = np.stack([presses[k][1].counts - base_of[k].counts for k in ids])
+    force = np.stack([cal.apply(presses[k][1].counts, base_of[k].counts).force_n for k in ids])
+    return _block_table(raw, force, presses, ids, config, dead)
+
+
+def _check(presses, base_of, cal: Calibration, fits: list[UnitFit]) -> dict[str, np.ndarray]:
+    est, gauge, units = [], [], []
+    for k, pts in presses.items():
+        if pts[0].step != "check":
+            continue
+        r, c = (int(round(x)) for x in pts[0].tips[0][:2])
+        for p in pts[1:]:
+            est.append(cal.apply(p.counts, base_of[k].counts).force_n[r, c])
+            gauge.append(p.force_n)
+            units.append((r, c))
+    return {"estimate": np.asarray(est), "gauge": np.asarray(gauge), "unit": np.asarray(units)}
+
+
+def _metrics(an: Analysis, presses, shift, drift_at, dead_rows, dead_cols, truth) -> dict:
+    cal = an.calibration
+    m: dict = {}
+    chk = an.check
+    if chk.get("gauge") is not None and chk["gauge"].size:
+        band = (chk["gauge"] >= 1.0) & (chk["gauge"] <= 9.0)
+        rel = (chk["estimate"][band] - chk["gauge"][band]) / chk["gauge"][band]
+        m["force_rel_rmse"] = float(np.sqrt(np.mean(rel**2)))
+        m["force_rel_bias"] = float(np.mean(rel))
+    if an.verify:
+        m["cv_before"] = coefficient_of_variation(an.verify["before"])
+        m["cv_after"] = coefficient_of_variation(an.verify["after"])
+        m["cv_reduction"] = m["cv_before"] / m["cv_after"] if m["cv_after"] > 0 else float("inf")
+    m["cv_by_load"] = {f"{load:g}": {"before": coefficient_of_variation(t["before"]),
+                                      "after": coefficient_of_variation(t["after"])}
+                       for load, t in sorted(an.block_loads.items())}
+    xt = [v for v in presses.values() if v[0].step == "crosstalk"]
+    if xt:
+        comp, naive, alone_g = [], [], []
+        for pts in xt:
+            r, c = (int(round(x)) for x in pts[0].tips[0][:2])
+            alone, multi = pts[1], pts[2]
+            sa, sm = shift + drift_at(alone.t_s), shift + drift_at(multi.t_s)
+            g_alone = conductance_us(alone.counts, sa)[r, c]
+            comp.append(abs(conductance_us(multi.counts, sm)[r, c] - g_alone))
+            n_multi = naive_conductance_us(multi.counts, sm)[r, c]
+            n_alone = naive_conductance_us(alone.counts, sa)[r, c]
+            naive.append(abs(n_multi - n_alone))
+            alone_g.append(g_alone)
+        m["crosstalk_residual_ratio"] = float(np.sum(comp) / np.sum(naive))
+        m["crosstalk_naive_rel_error"] = float(np.mean(np.array(naive) / np.array(alone_g)))
+        m["crosstalk_compensated_rel_error"] = float(np.mean(np.array(comp) / np.array(alone_g)))
+    m["adc_shift_lsb"] = shift
+    m["saturation_onset_n"] = cal.saturation_n
+    m["saturation_onset_sigma_n"] = float(np.median([u.onset_sigma_n for u in cal.unit_fits]))
+    m["unit_r2_min"] = float(min(u.r2 for u in cal.unit_fits))
+    hyst = [u.hysteresis for u in cal.unit_fits if u.hysteresis is not None]
+    if hyst:
+        m["hysteresis"] = float(np.median(hyst))
+    m["dead_lines_found"] = [f"row {r}" for r in dead_rows] + [f"col {c}" for c in dead_cols]
+    m["dead_units"] = int(cal.dead.sum())
+    rejected = sum(p.rejected for v in presses.values() for p in v)
+    m["points"] = int(sum(len(v) for v in presses.values()))
+    m["rejected_frames"] = int(rejected)
+    if truth is not None:
+        errs = [u.onset_n - float(truth.f_sat[u.row, u.col]) for u in cal.unit_fits]
+        m["saturation_error_n"] = float(np.max(np.abs(errs)))
+        m["saturation_error_mean_n"] = float(np.mean(errs))
+        m["dead_lines_true"] = [f"row {r}" for r in truth.dead_rows] + [f"col {c}" for c in truth.dead_cols]
+        m["adc_shift_true_lsb"] = float(truth.adc_offset_lsb)
+    return m

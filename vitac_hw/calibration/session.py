@@ -1,0 +1,525 @@
+"""The guided, journaled calibration session: what to press, where, how hard, and what was read.
+
+The session is one straight-line program of presses. Each press starts with a short
+no-load baseline (so drift is measured, not assumed), ramps the tip through force
+levels and captures a (gauge force, mean frame) pair at each level once both have
+settled; frames taken while the force moves are rejected and counted. Every captured
+point is appended to ``journal.jsonl`` and flushed at once, so a crash, an unplugged
+gauge or Ctrl-C loses nothing.
+
+Resuming: a rerun reads the journal and keeps every press it completed. A press cut
+short is redone from its start, because a piezoresistive film remembers how it was
+loaded. On real hardware completed presses are simply skipped. A simulated rig starts
+from its seed in every process, so there the completed presses are driven again
+(which puts the simulated pad in exactly the state it had) while their journaled points
+are kept; an uninterrupted run and a resumed one therefore give the same calibration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+import urllib.parse
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import serial
+
+from vitac_hw import protocol as P
+from vitac_hw.codec import Ack, Decoder, ErrorReply
+from vitac_hw.errors import UserError
+from vitac_hw.gauges import GaugeError, open_gauge
+from vitac_hw.io.stream import open_port, request
+
+JOURNAL_VERSION = 1
+SETTLE_FORCE_N = 0.02      # gauge steadiness over the settle window: max(this, SETTLE_FORCE_REL * force)
+SETTLE_FORCE_REL = 0.01
+HUMAN_TARGET_REL = 0.15    # a tech holding a manual stand is close enough within 15 % of the target
+
+
+@dataclass
+class SessionConfig:
+    """Everything that defines a session; the journal refuses to resume under different settings."""
+
+    pad: str
+    port: str
+    gauge: str
+    units: int = 10
+    presses: int = 3
+    unit_forces: list[float] = field(default_factory=lambda: [
+        0.1, 0.16, 0.25, 0.4, 0.63, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0,
+        6.5, 7.0, 7.5, 8.0, 8.5, 9.0, 9.5, 10.0, 10.5, 11.0, 11.5, 12.0])
+    unload_forces: list[float] = field(default_factory=lambda: [10.0, 8.0, 6.0, 4.0, 3.0, 2.0, 1.0])
+    check_forces: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    loads: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0, 11.0])
+    check_load: float = 11.0
+    block: int = 2
+    unit_tip_diameter_mm: float = 1.5
+    block_tip_area_mm2: float = 176.7
+    crosstalk: bool = True
+    ramp_s: float = 0.3
+    settle_s: float = 0.3
+    capture_s: float = 0.4
+    baseline_s: float = 3.0
+    press_baseline_s: float = 0.2
+    preload_n: float = 0.1       # every unit press first holds this force ...
+    preload_s: float = 6.0       # ... this long, so the film's creep has settled before any capture
+    crosstalk_hold_s: float = 8.0
+    crosstalk_capture_s: float = 2.0
+    period_ms: float = 20.0
+    precise: bool = True
+    baud: int = 2_000_000
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def is_sim(url: str) -> bool:
+    return url.startswith("sim://")
+
+
+def sim_urls(port: str, gauge: str) -> tuple[str, str]:
+    """Calibrating on ``sim://`` means an idle pad on a virtual clock, and a gauge on that pad."""
+    parts = urllib.parse.urlsplit(port)
+    query = dict(urllib.parse.parse_qsl(parts.query, keep_blank_values=True))
+    query.setdefault("clock", "virtual")
+    query.setdefault("scene", "idle")
+    port = urllib.parse.urlunsplit(parts._replace(query=urllib.parse.urlencode(query)))
+    if is_sim(gauge):
+        g = urllib.parse.urlsplit(gauge)
+        gq = dict(urllib.parse.parse_qsl(g.query, keep_blank_values=True))
+        gq.setdefault("rig", parts.netloc or parts.path.lstrip("/"))
+        gauge = urllib.parse.urlunsplit(g._replace(query=urllib.parse.urlencode(gq)))
+    return port, gauge
+
+
+class BoardLink:
+    """Synchronous frame reader: the newest complete frame, paired with a gauge read right after it.
+
+    A background reader would let a simulated clock run ahead of the gauge; reading in
+    the session's own thread keeps force and frame from the same instant.
+    """
+
+    def __init__(self, url: str, config: SessionConfig) -> None:
+        self.url = url
+        self.port = open_port(url, config.baud, timeout=0.5)
+        self.decoder = Decoder()
+        info = request(self.port, P.cmd_info(), P.Info, decoder=self.decoder)
+        if isinstance(info, ErrorReply):
+            raise UserError(f"{url} answered INFO with error code {info.code}")
+        self.info: P.Info = info
+        mode = P.Mode.PRECISE if config.precise else P.Mode.FAST
+        for cmd in (P.cmd_set_mode(mode, int(config.period_ms * 1000)), P.cmd_start()):
+            reply = request(self.port, cmd, Ack, decoder=self.decoder)
+            if isinstance(reply, ErrorReply):
+                raise UserError(f"{url} refused a command (error code {reply.code})")
+        self._wrap = 0
+        self._last_us: int | None = None
+
+    def next_frame(self) -> tuple[float, np.ndarray]:
+        """(board time s, samples) of the newest frame; older buffered frames are skipped."""
+        deadline = time.monotonic() + 2.0
+        newest = None
+        while newest is None:
+            try:
+                chunk = self.port.read(max(1, self.port.in_waiting))
+            except (serial.SerialException, OSError) as exc:
+                raise UserError(f"board {self.url} unplugged: {exc}. Rerun the same command to resume") from None
+            for msg in self.decoder.feed(chunk):
+                if isinstance(msg, P.Frame):
+                    newest = msg
+            if newest is None and time.monotonic() > deadline:
+                raise UserError(f"no frames from {self.url} for 2 s: is the board streaming?")
+        if self._last_us is not None and newest.board_us < self._last_us:
+            self._wrap += 1
+        self._last_us = newest.board_us
+        return (newest.board_us + self._wrap * 2**32) * 1e-6, newest.samples
+
+    def close(self) -> None:
+        try:
+            self.port.write(P.cmd_stop())
+        except (serial.SerialException, OSError):
+            pass
+        self.port.close()
+
+
+class SimOperator:
+    """The unattended tech of a simulated rig: a stand that places tips and ramps force exactly."""
+
+    interactive = False
+
+    def __init__(self, rig, ramp_s: float) -> None:
+        from vitac_hw.sim.indenter import SimStand
+
+        self.stand = SimStand(rig)
+        self.ramp_s = ramp_s
+
+    def place(self, tips: list[tuple[float, float, float]], text: str) -> None:
+        self.stand.place(tips)
+
+    def load(self, forces: list[float], text: str) -> None:
+        self.stand.ramp_to(forces, self.ramp_s)
+
+    def release(self) -> None:
+        self.stand.release(self.ramp_s)
+
+
+class HumanOperator:
+    """The lab tech at a manual stand: told what to do, confirms tip placement with Enter."""
+
+    interactive = True
+
+    def __init__(self, console) -> None:
+        self.console = console
+
+    def place(self, tips: list[tuple[float, float, float]], text: str) -> None:
+        self.console.print(f"[bold]{text}[/bold]")
+        input("  press Enter when the tip is placed (no load) ")
+
+    def load(self, forces: list[float], text: str) -> None:
+        self.console.print(f"  {text}")
+
+    def release(self) -> None:
+        self.console.print("  lift the tip off the pad")
+
+
+@dataclass
+class Point:
+    """One captured point: mean frame and mean gauge force over the capture window."""
+
+    press: int
+    step: str
+    tag: str
+    level: int              # -1 for the no-load baseline of the press
+    target_n: float
+    force_n: float
+    force_sd_n: float
+    t_s: float
+    counts: np.ndarray      # (rows, cols) mean counts
+    counts_sd: np.ndarray   # (rows, cols) std over the window
+    rejected: int
+    tips: list[list[float]]
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        d["counts"] = np.round(self.counts, 3).tolist()
+        d["counts_sd"] = np.round(self.counts_sd, 3).tolist()
+        return json.dumps(d, separators=(",", ":"))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Point:
+        d = dict(d)
+        d["counts"] = np.asarray(d["counts"], float)
+        d["counts_sd"] = np.asarray(d["counts_sd"], float)
+        return cls(**d)
+
+
+class Journal:
+    """Append-only JSON lines: a header, then one line per point, then one per completed press."""
+
+    def __init__(self, path: Path, config: SessionConfig, fresh: bool = False) -> None:
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if fresh and path.exists():
+            path.unlink()
+        self.points: dict[int, list[Point]] = {}
+        self.header: dict | None = None
+        if path.exists():
+            self._load(config)
+        self._fh = open(path, "a", encoding="utf-8")  # noqa: SIM115  (kept open for the session)
+        if self.header is None:
+            self.header = {"type": "header", "version": JOURNAL_VERSION, "config": asdict(config),
+                           "digest": config.digest(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+            self._write(json.dumps(self.header))
+
+    def _load(self, config: SessionConfig) -> None:
+        complete: set[int] = set()
+        pending: dict[int, list[Point]] = {}
+        with open(self.path, encoding="utf-8") as fh:
+            lines = fh.read().split("\n")
+        for n, line in enumerate(lines):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                if n >= len(lines) - 2:   # the last line was cut by a crash: drop it
+                    continue
+                raise UserError(f"journal {self.path} line {n + 1} is corrupt; rerun with --fresh") from None
+            kind = rec.get("type")
+            if kind == "header":
+                if rec.get("version") != JOURNAL_VERSION or rec.get("digest") != config.digest():
+                    raise UserError(f"journal {self.path} was recorded with other settings; "
+                                    "rerun with the same options or with --fresh")
+                self.header = rec
+            elif kind == "point":
+                rec.pop("type")
+                pending.setdefault(rec["press"], []).append(Point.from_dict(rec))
+            elif kind == "done":
+                complete.add(rec["press"])
+        if self.header is None:
+            raise UserError(f"journal {self.path} has no header; rerun with --fresh")
+        self.points = {k: v for k, v in pending.items() if k in complete}
+
+    def _write(self, line: str) -> None:
+        self._fh.write(line + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def add(self, point: Point) -> None:
+        self._write('{"type":"point",' + point.to_json()[1:])
+
+    def done(self, press: int, points: list[Point]) -> None:
+        self._write(json.dumps({"type": "done", "press": press}))
+        self.points[press] = points
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def spread_units(n: int, alive: np.ndarray) -> list[tuple[int, int]]:
+    """``n`` live units spread over the pad (a Halton sequence, one unit per row and column at most)."""
+    rows, cols = alive.shape
+
+    def halton(i: int, base: int) -> float:
+        f, r = 1.0, 0.0
+        while i:
+            f /= base
+            r += f * (i % base)
+            i //= base
+        return r
+
+    chosen: list[tuple[int, int]] = []
+    for i in range(1, 50 * rows * cols):
+        r = int(1 + halton(i, 2) * (rows - 2))
+        c = int(1 + halton(i, 3) * (cols - 2))
+        if not alive[r, c] or any(r == a or c == b for a, b in chosen):
+            continue
+        chosen.append((r, c))
+        if len(chosen) == n:
+            break
+    if len(chosen) < n:
+        raise UserError(f"cannot find {n} live units on separate lines; use fewer --units")
+    return chosen
+
+
+class Session:
+    """Runs (or resumes) the presses of one calibration; ``run()`` returns every point captured."""
+
+    def __init__(self, config: SessionConfig, workdir: Path, fresh: bool = False,
+                 console=None, progress: Callable[[str, int, int], None] | None = None) -> None:
+        self.config = config
+        self.workdir = workdir
+        self.fresh = fresh
+        self.console = console
+        self.progress = progress or (lambda text, done, total: None)
+        self.rig = None
+        self.points: list[Point] = []
+        self._press = 0
+
+    # --- the program ---------------------------------------------------------------
+
+    def total_presses(self, rows: int, cols: int) -> int:
+        c = self.config
+        blocks = (rows // c.block) * (cols // c.block)
+        xt = min(4, c.units) if c.crosstalk else 0
+        return 1 + 2 * blocks + c.units * (c.presses + 1) + xt
+
+    def run(self) -> tuple[list[Point], dict]:
+        """Capture everything (resuming from the journal); returns the points and the context."""
+        c = self.config
+        port, gauge_url = (sim_urls(c.port, c.gauge) if is_sim(c.port) else (c.port, c.gauge))
+        self.journal = Journal(self.workdir / "journal.jsonl", c, self.fresh)
+        link = BoardLink(port, c)
+        gauge = None
+        try:
+            if link.info.pad_id and link.info.pad_id != c.pad:
+                raise UserError(f"the board reports pad id {link.info.pad_id!r}, not {c.pad!r}: calibrate it as "
+                                f"{link.info.pad_id!r} or set the board's identity first")
+            gauge = open_gauge(gauge_url)
+            if is_sim(port):
+                from vitac_hw.sim.rig import find_rig
+
+                self.rig = find_rig(urllib.parse.urlsplit(port).netloc)
+                self.operator = SimOperator(self.rig, c.ramp_s)
+            else:
+                from rich.console import Console
+
+                self.operator = HumanOperator(self.console or Console(stderr=True))
+            self.link, self.gauge = link, gauge
+            self.rows, self.cols = link.info.rows, link.info.cols
+            self._total = self.total_presses(self.rows, self.cols)
+            if not self.operator.interactive:
+                gauge.zero()
+            self._program()
+        finally:
+            if gauge is not None:
+                gauge.close()
+            link.close()
+            self.journal.close()
+        ctx = {"info": link.info, "gauge_model": gauge.model if gauge else "", "port": port, "gauge": gauge_url,
+               "rig": self.rig, "started": self.journal.header["started"] if self.journal.header else ""}
+        return self.points, ctx
+
+    def _program(self) -> None:
+        c = self.config
+        self._press_run("baseline", "no load", [], [], baseline_s=c.baseline_s)
+        blocks = [(br, bc) for br in range(self.rows // c.block) for bc in range(self.cols // c.block)]
+        block_r = float(np.sqrt(c.block_tip_area_mm2 / np.pi))
+        centre = (c.block - 1) / 2
+        for br, bc in blocks:
+            tip = [(br * c.block + centre, bc * c.block + centre, block_r)]
+            self._press_run("blocks", f"block {br},{bc}", tip, [[f] for f in c.loads])
+        alive = self._alive_from_blocks()
+        units = spread_units(c.units, alive)
+        unit_r = c.unit_tip_diameter_mm / 2
+        for r, col in units:
+            for k in range(c.presses):
+                unload = [[f] for f in c.unload_forces] if k == c.presses - 1 else []
+                self._press_run("units", f"unit {r},{col} press {k + 1}", [(r, col, unit_r)],
+                                [[f] for f in c.unit_forces], unload=unload, preload=([c.preload_n], c.preload_s))
+        for r, col in units:
+            self._press_run("check", f"unit {r},{col}", [(r, col, unit_r)], [[f] for f in c.check_forces],
+                            preload=([c.preload_n], c.preload_s))
+        for br, bc in blocks:
+            tip = [(br * c.block + centre, bc * c.block + centre, block_r)]
+            self._press_run("verify", f"block {br},{bc}", tip, [[c.check_load]])
+        if c.crosstalk:
+            for r, col in units[:4]:
+                others = [rr for rr in range(self.rows) if alive[rr, col] and abs(rr - r) >= 3][:3]
+                tips = [(r, col, unit_r)] + [(rr, col, unit_r) for rr in others]
+                n = len(tips)
+                alone = [4.0] + [0.0] * (n - 1)
+                self._press_run("crosstalk", f"unit {r},{col} with {n - 1} more on its line", tips,
+                                [alone, [4.0] * n], preload=(alone, c.crosstalk_hold_s),
+                                capture_s=c.crosstalk_capture_s)
+
+    def _alive_from_blocks(self) -> np.ndarray:
+        """Units that answered the heaviest block load: where to characterize (dead lines are avoided)."""
+        from vitac_hw.calibration.analysis import block_response_ratio
+        from vitac_hw.calibration.normalize import find_dead
+
+        ratio = block_response_ratio([p for p in self.points if p.step == "blocks"], self.rows, self.cols,
+                                     self.config)
+        dead, _, _ = find_dead(ratio)
+        return ~dead
+
+    # --- one press -----------------------------------------------------------------
+
+    def _press_run(self, step: str, tag: str, tips: list[tuple[float, float, float]], levels: list[list[float]],
+                   unload: list[list[float]] | None = None, baseline_s: float | None = None,
+                   preload: tuple[list[float], float] | None = None, capture_s: float | None = None) -> None:
+        press = self._press
+        self._press += 1
+        self.progress(f"{step}: {tag}", press, self._total)
+        kept = self.journal.points.get(press)
+        if kept is not None and self.operator.interactive:
+            self.points.extend(kept)
+            return
+        fresh = self._drive(press, step, tag, tips, levels + (unload or []), baseline_s, preload,
+                            capture_s or self.config.capture_s, record=kept is None)
+        if kept is not None:
+            self._check_replay(kept, fresh, tag)
+            self.points.extend(kept)
+            return
+        self.journal.done(press, fresh)
+        self.points.extend(fresh)
+
+    def _check_replay(self, kept: list[Point], fresh: list[Point], tag: str) -> None:
+        if len(kept) != len(fresh) or any(abs(a.force_n - b.force_n) > 1e-6 + 1e-6 * abs(a.force_n)
+                                          for a, b in zip(kept, fresh, strict=False)):
+            raise UserError(f"journal does not match this simulated rig at {tag} (another seed or pad?); "
+                            "rerun with the original --port or with --fresh")
+
+    def _drive(self, press: int, step: str, tag: str, tips, levels, baseline_s, preload, capture_s,
+               record: bool) -> list[Point]:
+        c = self.config
+        op = self.operator
+        tips_json = [list(map(float, t)) for t in tips]
+        if tips:
+            where = ", ".join(f"unit row {t[0]:g} col {t[1]:g}" for t in tips)
+            op.place(tips, f"{step}: place the {2 * tips[0][2]:.1f} mm tip over {where}")
+        out = []
+        base = self._capture(press, step, tag, -1, 0.0, baseline_s or c.press_baseline_s, tips_json, None)
+        out.append(base)
+        if record:
+            self.journal.add(base)
+        if preload:
+            op.load(preload[0], f"preload to {sum(preload[0]):.2f} N and hold for {preload[1]:g} s")
+            self._wait(c.ramp_s + preload[1])
+        for i, forces in enumerate(levels):
+            op.load(forces, f"press to {sum(forces):.2f} N and hold")
+            self._wait(c.ramp_s)
+            pt = self._capture(press, step, tag, i, float(sum(forces)), capture_s, tips_json, tips)
+            out.append(pt)
+            if record:
+                self.journal.add(pt)
+        if tips:
+            op.release()
+            self._wait(c.ramp_s + c.settle_s)
+        return out
+
+    def _wait(self, seconds: float) -> None:
+        t0, _ = self.link.next_frame()
+        t = t0
+        while t - t0 < seconds:
+            t, _ = self.link.next_frame()
+
+    def _sample(self) -> tuple[float, np.ndarray, float]:
+        t, frame = self.link.next_frame()
+        try:
+            f = self.gauge.read()
+        except GaugeError as exc:
+            raise UserError(f"{exc}. Everything captured so far is journaled: fix the gauge and rerun "
+                            "the same command to resume") from None
+        return t, frame, f
+
+    def _capture(self, press, step, tag, level, target, span_s, tips_json, tips) -> Point:
+        """Wait until the gauge holds steady near the target, then average frames and force over ``span_s``."""
+        c = self.config
+        period = c.period_ms / 1000
+        n_settle = max(3, int(round(c.settle_s / period)))
+        n_cap = max(3, int(round(span_s / period)))
+        window: list[float] = []
+        taken = 0
+        while True:       # settle: frames taken while the load still moves are rejected
+            t, frame, f = self._sample()
+            taken += 1
+            window = (window + [f])[-n_settle:]
+            if len(window) == n_settle and self._steady(np.array(window), target):
+                break
+            if self.operator.interactive:
+                self._show(target, f, tips, frame)
+        rejected = taken - n_settle
+        frames, fs, ts = [], [], []
+        while len(frames) < n_cap:
+            t, frame, f = self._sample()
+            if not self._steady(np.array(window + fs + [f]), target):
+                rejected += len(frames) + 1   # the load moved during capture: start the window again
+                frames, fs, ts = [], [], []
+                continue
+            frames.append(frame.astype(float))
+            fs.append(f)
+            ts.append(t)
+        stack = np.stack(frames)
+        return Point(press, step, tag, level, target, float(np.mean(fs)), float(np.std(fs)), float(np.mean(ts)),
+                     stack.mean(axis=0), stack.std(axis=0), rejected, tips_json)
+
+    def _steady(self, forces: np.ndarray, target: float) -> bool:
+        tol = max(SETTLE_FORCE_N, SETTLE_FORCE_REL * max(target, 0.0))
+        if forces.size and np.ptp(forces) > 2 * tol:
+            return False
+        mean = float(np.mean(forces)) if forces.size else 0.0
+        if target <= 0:
+            return abs(mean) < max(SETTLE_FORCE_N * 5, 0.1)
+        near = HUMAN_TARGET_REL if self.operator.interactive else 0.02
+        return abs(mean - target) <= near * target + SETTLE_FORCE_N
+
+    def _show(self, target: float, force: float, tips, frame: np.ndarray) -> None:
+        if tips:
+            reading = sum(int(frame[int(round(t[0])), int(round(t[1]))]) for t in tips)
+            self.console.print(f"  target {target:6.2f} N   gauge {force:7.3f} N   reading {reading:5d}", end="\r")

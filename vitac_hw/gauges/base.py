@@ -1,0 +1,119 @@
+"""The common gauge interface and the URL dispatcher.
+
+URLs: ``mark10:PORT`` (Mark-10 Series 5/7), ``imada:PORT`` (Imada DS2), a bare serial
+port (taken as a Mark-10), or ``sim://gauge?...`` (the simulated gauge of a simulated
+rig; ``proto=imada`` selects the Imada dialect). ``?baud=N`` sets the baud rate of a
+real port.
+"""
+
+from __future__ import annotations
+
+import re
+import urllib.parse
+
+import serial
+
+from vitac_hw.errors import UserError
+
+TO_NEWTON = {"n": 1.0, "kn": 1000.0, "kg": 9.80665, "kgf": 9.80665, "g": 0.00980665, "gf": 0.00980665,
+             "lb": 4.4482216, "lbf": 4.4482216, "oz": 0.27801385, "ozf": 0.27801385, "k": 9.80665, "l": 4.4482216}
+READING_RE = re.compile(r"^\s*([+-]?\s*\d+(?:\.\d*)?|[+-]?\.\d+)\s*([A-Za-z]*)")
+
+
+class GaugeError(UserError):
+    """The gauge did not answer, answered garbage, or reported an error code."""
+
+
+def parse_reading(text: str, default_unit: str = "n") -> float:
+    """Newtons from a gauge reply such as ``4.285 N``, ``+1.250kgf`` or ``-0.52 lbF``.
+
+    A unit suffix is converted; letters after a known unit (Imada mode/judgement flags)
+    are ignored. Mark-10 error replies (``*10``...) raise :class:`GaugeError`.
+    """
+    s = text.strip()
+    if s.startswith("*"):
+        raise GaugeError(f"gauge reported error {s!r}")
+    m = READING_RE.match(s)
+    if not m:
+        raise GaugeError(f"unreadable gauge reply {s!r}")
+    value = float(m.group(1).replace(" ", ""))
+    letters = m.group(2).lower()
+    for n in range(len(letters), 0, -1):   # longest known unit prefix: "lbf" before "lb" before "l"
+        if letters[:n] in TO_NEWTON:
+            return value * TO_NEWTON[letters[:n]]
+    if letters:
+        raise GaugeError(f"unknown unit {m.group(2)!r} in gauge reply {s!r}")
+    return value * TO_NEWTON[default_unit]
+
+
+class Gauge:
+    """A force gauge on a serial line: ``read()`` newtons, ``zero()`` the tare, ``close()``."""
+
+    model = "gauge"
+    terminator = b"\r"
+
+    def __init__(self, port: serial.SerialBase, url: str) -> None:
+        self.port = port
+        self.url = url
+
+    def _ask(self, command: str) -> str:
+        try:
+            self.port.reset_input_buffer()
+            self.port.write(command.encode("ascii") + b"\r")
+            raw = self.port.read_until(self.terminator)
+        except (serial.SerialException, OSError) as exc:
+            raise GaugeError(f"gauge {self.url} unplugged or unreadable: {exc}") from None
+        if not raw.endswith(self.terminator):
+            raise GaugeError(f"gauge {self.url} did not answer {command!r} (check cable, baud rate and mode)")
+        return raw.decode("ascii", errors="replace")
+
+    def _send(self, command: str) -> None:
+        try:
+            self.port.write(command.encode("ascii") + b"\r")
+        except (serial.SerialException, OSError) as exc:
+            raise GaugeError(f"gauge {self.url} unplugged or unwritable: {exc}") from None
+
+    def read(self) -> float:
+        raise NotImplementedError
+
+    def zero(self) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        self.port.close()
+
+    def __enter__(self) -> Gauge:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_gauge(url: str, timeout_s: float = 1.0) -> Gauge:
+    """Open the gauge named by ``url`` (see the module docstring) and set it to newtons."""
+    from vitac_hw.gauges.imada import ImadaDS2
+    from vitac_hw.gauges.mark10 import Mark10
+
+    drivers = {"mark10": Mark10, "imada": ImadaDS2}
+    if url.startswith("sim://"):
+        query = urllib.parse.parse_qs(urllib.parse.urlsplit(url).query)
+        kind, target, baud = query.get("proto", ["mark10"])[-1], url, 115200
+    else:
+        kind, sep, rest = url.partition(":")
+        if not (sep and kind in drivers):
+            kind, rest = "mark10", url
+        target, _, q = rest.partition("?")
+        target = target.removeprefix("//")
+        try:
+            baud = int(urllib.parse.parse_qs(q).get("baud", [drivers[kind].default_baud])[-1])
+        except ValueError:
+            raise GaugeError(f"gauge URL {url!r}: baud must be an integer") from None
+    if kind not in drivers:
+        raise GaugeError(f"unknown gauge protocol {kind!r} in {url!r}; use mark10 or imada")
+    try:
+        port = serial.serial_for_url(target, baudrate=baud, timeout=timeout_s)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise GaugeError(f"cannot open gauge {url!r}: {exc}") from None
+    gauge = drivers[kind](port, url)
+    gauge.setup()
+    return gauge

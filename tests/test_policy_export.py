@@ -29,7 +29,8 @@ def _opening(t: float) -> float:
 
 
 def write_recording(path: Path, seconds: float, fps=(33.0, 150.0), rates=(1.002, 0.9985), shape=(16, 16),
-                    backwards_at: int | None = None, arm: int = 0, seed: int = 0) -> dict:
+                    backwards_at: int | None = None, arm: int = 0, pad_ids: tuple[str, ...] = (),
+                    seed: int = 0) -> dict:
     """A two-pad recording whose frame k carries the value k; returns the true host time of every frame."""
     rng = np.random.default_rng(seed)
     records, truth = [], {}
@@ -50,6 +51,9 @@ def write_recording(path: Path, seconds: float, fps=(33.0, 150.0), rates=(1.002,
     for t in np.arange(0.0, seconds, 0.01):
         ev = {"type": "joints", "q": [np.sin(t), np.cos(t), t, 0.0, 0.0, 0.0]}
         records.append((HOST0 + 0.005 + t, Kind.EVENT, 0, json.dumps(ev).encode()))
+    if pad_ids:
+        boards = [{"pad_id": p, "rows": shape[0], "cols": shape[1]} for p in pad_ids]
+        records.append((HOST0 - 0.5, Kind.EVENT, 0, json.dumps({"type": "info", "boards": boards}).encode()))
     records.sort(key=lambda r: r[0])
     with RecordingWriter(path, [{"id": 0}, {"id": 1}]) as w:
         for host_time, kind, stream, data in records:
@@ -213,7 +217,7 @@ def _calibration(pad: str):
 
 def test_calibrated_export_applies_each_streams_record(tmp_path):
     rec = tmp_path / "c.vtrec"
-    write_recording(rec, 1.13)
+    write_recording(rec, 1.13, pad_ids=("left-pad", "right-pad"))
     cals = [_calibration("left-pad"), _calibration("right-pad")]
     dirs = [c.save(tmp_path / c.pad).parent for c in cals]
     out = tmp_path / "cal.zarr"
@@ -232,3 +236,6 @@ def test_calibrated_export_applies_each_streams_record(tmp_path):
         assert data["tactile"][:, pad].max() > 0
     bad = run("export", "-r", str(rec), "--out", str(tmp_path / "bad.zarr"), "-c", str(dirs[0]))
     assert bad.returncode == 2 and "2 tactile streams but 1 calibration(s)" in bad.stderr
+    swapped = run("export", "-r", str(rec), "--out", str(tmp_path / "bad.zarr"), "-c", str(dirs[1]), "-c", str(dirs[0]))
+    assert swapped.returncode == 2
+    assert "reports pad id 'left-pad', this calibration is for 'right-pad'" in swapped.stderr

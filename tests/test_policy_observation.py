@@ -165,3 +165,15 @@ def test_bad_input_gets_clear_errors(scene):
         Box((0, 0, 0), (1, -1, 1))
     with pytest.raises(UserError, match=r"\(n, 3\) and tactile points \(k, 4\)"):
         fuse(np.zeros((4, 2)), np.zeros((1, 4)))
+
+
+def test_thinning_adapts_to_a_small_object_next_to_a_far_outlier():
+    rng = np.random.default_rng(4)
+    ball = rng.normal(size=(30_000, 3))
+    ball = 25.0 * ball / np.linalg.norm(ball, axis=1, keepdims=True)
+    cloud = np.vstack([ball, [[900.0, 900.0, 900.0]]])
+    pts = visual_points([cloud], [np.eye(4)], Box((-1000, -1000, -1000), (1000, 1000, 1000)), n_points=512)
+    assert len(np.unique(pts, axis=0)) == 512
+    on_ball = np.linalg.norm(pts, axis=1) < 26
+    spacing = cKDTree(pts[on_ball]).query(pts[on_ball], k=2)[0][:, 1]
+    assert spacing.min() > 0.3 * np.sqrt(4 * np.pi * 25.0**2 / 512)  # evenly spread over the sphere

@@ -15,6 +15,8 @@ import numpy as np
 
 from vitac_hw.errors import UserError
 
+_MAX_REFINE = 8  # finer voxel passes before settling for what a tiny-but-wide crop gives
+
 
 @dataclass(frozen=True)
 class Box:
@@ -95,17 +97,25 @@ def voxel_downsample(xyz: np.ndarray, voxel_mm: float) -> np.ndarray:
 
 
 def thin_to(xyz: np.ndarray, target: int) -> np.ndarray:
-    """Voxel-thin (3, n) points until at most ``2 * target`` remain; the voxel size adapts to the scene.
+    """Voxel-thin (3, n) points to between ``target / 2`` and ``2 * target``; the voxel size adapts to the scene.
 
-    The first voxel size comes from the cloud's extent assuming surfaces (count ~ area / size^2),
-    each further pass runs on the previous centroids, so it stays cheap.
+    The first voxel size comes from the cloud's extent assuming surfaces (count ~ area / size^2).
+    Too few voxels (a small object plus a far outlier) means a finer size from the full cloud;
+    too many means coarser passes over the previous centroids, which stay cheap.
     """
-    points = xyz
-    extent = float(np.ptp(points, axis=1).max()) if points.shape[1] else 0.0
-    size = extent / np.sqrt(target) if extent > 0 else 0.0
-    while points.shape[1] > 2 * target and size > 0:
-        points = voxel_downsample(points, size)
+    if xyz.shape[1] <= 2 * target:
+        return xyz
+    extent = float(np.ptp(xyz, axis=1).max())
+    size = extent / np.sqrt(target)
+    points = voxel_downsample(xyz, size)
+    for _ in range(_MAX_REFINE):
+        if points.shape[1] >= target // 2:
+            break
+        size /= max(1.5, float(np.sqrt(target / points.shape[1])))
+        points = voxel_downsample(xyz, size)
+    while points.shape[1] > 2 * target:
         size *= max(1.2, float(np.sqrt(points.shape[1] / target)))
+        points = voxel_downsample(points, size)
     return points
 
 

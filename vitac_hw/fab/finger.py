@@ -134,8 +134,8 @@ def write_finger(d: PadDesign, out_dir: Path) -> tuple[Finger, list[Path]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     f = build_finger(d)
+    out_dir.mkdir(parents=True, exist_ok=True)
     stl, png = out_dir / "finger.stl", out_dir / "finger.png"
     f.mesh.export(stl)
     fig, (side, top) = plt.subplots(2, 1, figsize=(7, 6), dpi=110)

@@ -90,8 +90,17 @@ def test_mismatched_episodes_are_refused_before_anything_is_written(tmp_path):
     assert list(ends) == [10] and all(len(a) == 10 for a in data.values())
 
 
-def test_existing_output_needs_overwrite(tmp_path):
-    (tmp_path / "b.zarr").mkdir()
-    with pytest.raises(UserError, match="already exists"):
+def test_existing_output_needs_overwrite_and_only_a_zarr_store_is_replaced(tmp_path):
+    w = ReplayBufferWriter(tmp_path / "b.zarr")
+    w.add_episode(_episode(np.random.default_rng(2), 3))
+    w.close()
+    with pytest.raises(UserError, match="already exists; pass --overwrite"):
         ReplayBufferWriter(tmp_path / "b.zarr")
     ReplayBufferWriter(tmp_path / "b.zarr", overwrite=True).close()
+    assert list(read_replay_buffer(tmp_path / "b.zarr")[0]) == []
+    precious = tmp_path / "notes"
+    precious.mkdir()
+    (precious / "keep.txt").write_text("x")
+    with pytest.raises(UserError, match="not a zarr store; refusing to delete it"):
+        ReplayBufferWriter(precious, overwrite=True)
+    assert (precious / "keep.txt").exists()

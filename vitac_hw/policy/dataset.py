@@ -30,11 +30,10 @@ class ReplayBufferWriter:
         self.path = Path(path)
         if self.path.exists():
             if not overwrite:
-                raise UserError(f"{self.path} already exists; pass overwrite (--overwrite) to replace it")
-            if self.path.is_dir():
-                shutil.rmtree(self.path)
-            else:
-                self.path.unlink()
+                raise UserError(f"{self.path} already exists; pass --overwrite to replace it")
+            if not _is_zarr_store(self.path):
+                raise UserError(f"{self.path} exists and is not a zarr store; refusing to delete it")
+            shutil.rmtree(self.path)
         self.root = zarr.open_group(str(self.path), mode="w", zarr_format=2)
         self.data = self.root.require_group("data")
         self.meta = self.root.require_group("meta")
@@ -79,3 +78,8 @@ class ReplayBufferWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _is_zarr_store(path: Path) -> bool:
+    """Only a zarr group (format 2 or 3) may be replaced, never an arbitrary directory or file."""
+    return path.is_dir() and ((path / ".zgroup").is_file() or (path / "zarr.json").is_file())

@@ -170,11 +170,11 @@ def validate(d: PadDesign, source: str = "design") -> None:
         n = getattr(d, name)
         per_board = max(len(s[axis]) for s in sections)
         split = f" ({per_board} per board)" if len(sections) > 1 else ""
-        if per_board > d.connector.pins:
-            raise DesignError(f"{source}.{name}: {n} threads{split} but connector.pins is {d.connector.pins}")
         if per_board > MAX_LINES:
             raise DesignError(f"{source}.{name}: {n} threads{split}, but one reading board drives and senses at most "
                               f"{MAX_LINES} lines per side; split the pad with [readout] boards = {MAX_BOARDS}")
+        if per_board > d.connector.pins:
+            raise DesignError(f"{source}.{name}: {n} threads{split} but connector.pins is {d.connector.pins}")
     m = d.mounting
     for name in ("row_axis", "col_axis"):
         if getattr(m, name) not in AXES:

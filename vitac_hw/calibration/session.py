@@ -453,7 +453,6 @@ class Session:
             self._wait(c.ramp_s + preload[1])
         for i, forces in enumerate(levels):
             op.load(forces, f"press to {sum(forces):.2f} N and hold")
-            self._wait(c.ramp_s)
             pt = self._capture(press, step, tag, i, float(sum(forces)), capture_s, tips_json, tips)
             out.append(pt)
             if record:

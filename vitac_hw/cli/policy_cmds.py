@@ -59,7 +59,6 @@ def export(
     transforms = ([Pool(pool)] if pool != 1 else []) + ([Binarize(binarize)] if binarize is not None else [])
     options = EpisodeOptions(rate_hz=rate, rule=rule, geometry=geometry, finger_base_mm=finger_base_mm,
                              transforms=transforms)
-    recordings = [Recording(p) for p in recording]
     calibrations = _load_calibrations(calibration or [])
     attrs = {"producer": "vitac-hw export", "rate_hz": rate, "rule": rule, "pad_design": geometry.design.name,
              "pool": pool, "binarize": binarize, "feature": FEATURE_CALIBRATED if calibrations else FEATURE_RAW,
@@ -70,9 +69,10 @@ def export(
     try:
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                       console=console, disable=as_json or not console.is_terminal) as progress:
-            task = progress.add_task("exporting", total=len(recordings))
-            for rec in recordings:
-                progress.update(task, description=f"exporting {rec.path.name}")
+            task = progress.add_task("exporting", total=len(recording))
+            for path in recording:  # one recording in memory at a time
+                progress.update(task, description=f"exporting {path.name}")
+                rec = Recording(path)
                 if calibrations:
                     episode_options = replace(options, calibrate=calibrated_feature(rec, calibrations))
                 else:

@@ -47,9 +47,12 @@ def export(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output store."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
-    """Export recordings to one zarr dataset: tactile frames, their age, and tactile points, gripper and joint
-    state when the recording has those events. Readings are calibrated with --calibration (force over the pad's
-    saturation onset, 0..1), otherwise raw counts / 1023."""
+    """Export recordings (one episode each) to a zarr dataset in diffusion-policy's ReplayBuffer layout.
+
+    Writes tactile frames on the policy clock and their age, plus tactile points and gripper and joint
+    state when the recording has those events. Readings are calibrated with --calibration (force over
+    the pad's saturation onset, 0..1), otherwise raw counts / 1023. See docs/policy.md.
+    """
     if rule not in RULES:
         fail(f"--rule must be one of {', '.join(RULES)}, got {rule!r}")
     try:

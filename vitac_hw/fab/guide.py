@@ -20,7 +20,7 @@ from vitac_hw.fab.checks import fmt_ohm
 from vitac_hw.fab.layout import film_polygon, tails, velostat_box
 from vitac_hw.pad.design import PadDesign
 
-STEPS = ("templates", "order map", "finger", "board", "bom", "pages")
+STEPS = ("finger", "templates", "order map", "board", "bom", "pages")
 CSS = """body{font-family:system-ui,sans-serif;max-width:60em;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}
 img{max-width:100%;border:1px solid #ddd}table{border-collapse:collapse;margin:.6em 0}
 td,th{border:1px solid #ccc;padding:.2em .5em;font-size:.92em}th{background:#f3f3f3}
@@ -70,13 +70,13 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
     tick = progress or (lambda step: None)
     out_dir.mkdir(parents=True, exist_ok=True)
     res = GuideResult(out_dir)
+    fing, paths = finger.write_finger(d, out_dir)   # first: it checks the finger file and the pad placement
+    res.files += paths
+    tick("finger")
     res.files += templates.write_templates(d, out_dir / "templates")
     tick("templates")
     res.files += order_map.write_order_map(d, out_dir)
     tick("order map")
-    fing, paths = finger.write_finger(d, out_dir)
-    res.files += paths
-    tick("finger")
     board, src = bom.board_summary(kicad_dir, out_dir / "board")
     if board is None:
         res.warnings.append(f"board BOM pending: {src.note}")
@@ -85,6 +85,7 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
         res.files.append(src.bom)
     if placements:
         png = out_dir / "board" / "placement.png"
+        png.parent.mkdir(exist_ok=True)
         board_parts.plot_placement(placements, png)
         res.files += [png] + ([src.pos] if src.pos.parent == out_dir / "board" else [])
     tick("board")

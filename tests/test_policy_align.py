@@ -27,8 +27,10 @@ def test_latest_rule_takes_the_newest_frame_at_or_before_each_tick(fps):
     assert (out.age_s >= 0).all() and out.age_s.max() < 1.2 * 1.2 / fps
     # the frame used is the newest one stamped at or before the tick: no later frame qualifies
     assert np.allclose(out.values[:, 0, 0], np.sin(ticks - out.age_s))
-    later = np.searchsorted(t, ticks - out.age_s, side="right")
-    assert np.all((later == t.size) | (t[np.minimum(later, t.size - 1)] > ticks))
+    assert np.allclose(t[out.index], ticks - out.age_s)
+    assert np.all(t[out.index] <= ticks)
+    after = np.minimum(out.index + 1, t.size - 1)
+    assert np.all((out.index == t.size - 1) | (t[after] > ticks))
 
 
 def test_linear_rule_recovers_a_signal_linear_in_time():

@@ -27,7 +27,10 @@ POLICY_RATE_HZ = 10.0
 
 @dataclass(frozen=True)
 class Aligned:
-    """One stream on the policy clock: ``values[k]`` is the data at ``ticks[k]``."""
+    """One stream on the policy clock: ``values[k]`` is the data at ``ticks[k]``.
+
+    ``index[k]`` is the newest frame at or before the tick and ``age_s[k]`` its age.
+    """
 
     ticks: np.ndarray
     values: np.ndarray

@@ -63,9 +63,10 @@ class DistanceField:
         Hand-written with ``np.take`` on the flat grid: measured ~1.7x faster than
         ``scipy.ndimage.map_coordinates(order=1)`` here (docs/pose.md).
         """
-        g = np.clip(g, 0.0, self._hi)
-        i = g.astype(np.int32)
-        fx, fy, fz = g - i
+        g = np.clip(g, np.float32(0.0), self._hi)
+        cell = np.floor(g)
+        fx, fy, fz = g - cell                                # float32 fractions (int - float32 would be float64)
+        i = cell.astype(np.int32)
         base = i[0] * self._sx
         base += i[1] * self._sy
         base += i[2]

@@ -65,15 +65,15 @@ class Observation:
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Indices drawn by systematic resampling (one uniform offset, N evenly spaced positions).
 
-    The cumulative sum is forced to end at exactly 1 so rounding can never index past the end
-    (filterpy 2.0 lacks this guard).
+    The cumulative sum is forced to end at exactly 1 and the indices are clipped, because rounding
+    can push both the sum below 1 and the last position up to 1.0 (filterpy 2.0 guards neither).
     """
     w = np.asarray(weights, float)
     n = w.size
     cumulative = np.cumsum(w / w.sum())
     cumulative[-1] = 1.0
     positions = (rng.random() + np.arange(n)) / n
-    return np.searchsorted(cumulative, positions, side="right")
+    return np.minimum(np.searchsorted(cumulative, positions, side="right"), n - 1)
 
 
 def random_rotations(n: int, sigma_deg: float, rng: np.random.Generator) -> np.ndarray:

@@ -1,0 +1,212 @@
+"""`vitac-hw pose` (tactile-only 6-DoF tracking) and `vitac-hw bench pose` (likelihood and update speed)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from vitac_hw.cli.app import app
+from vitac_hw.cli.bench import bench_app
+from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.errors import UserError
+from vitac_hw.points import GripperModel
+from vitac_hw.pose.evaluate import benchmark
+from vitac_hw.pose.export import estimate_rows, write_csv
+from vitac_hw.pose.field import DistanceField, distance_field
+from vitac_hw.pose.filter import FilterConfig, Observation, ParticleFilter
+from vitac_hw.pose.objects import ObjectModel, load_object
+from vitac_hw.pose.observe import grasp_pivot, observe
+from vitac_hw.pose.recorded import recording_readings
+from vitac_hw.pose.sequences import SequenceSpec, simulate
+from vitac_hw.pose.track import track
+
+OBJECT_HELP = "Object: hexkey, spatula, peg, or a mesh file trimesh reads (.stl, .obj, .ply, ...)."
+
+
+def _object_and_field(name: str) -> tuple[ObjectModel, DistanceField]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        obj = load_object(name)
+    for w in caught:
+        console.print(f"warning: {w.message}")
+    with console.status("distance grid (built once, then cached)..."):
+        field = distance_field(obj.mesh)
+    return obj, field
+
+
+@app.command("pose")
+def pose(
+    obj_name: str = typer.Option("hexkey", "--object", help=OBJECT_HELP),
+    recording: Path = typer.Option(None, "--recording", "-r", help="Track a recording (two boards + gripper "
+                                   "events) instead of simulated grasps."),
+    particles: int = typer.Option(2000, min=10, help="Number of particles."),
+    sequences: int = typer.Option(1, min=1, help="Simulated grasps to run (seeds seed, seed+1, ...)."),
+    seed: int = typer.Option(0, help="First simulated sequence's seed."),
+    threshold: float = typer.Option(SequenceSpec.threshold_counts, help="Counts above the baseline that make a "
+                                    "unit a contact."),
+    prior_trans_mm: float = typer.Option(SequenceSpec.prior_trans_mm, help="Prior spread of the grasp position."),
+    prior_rot_deg: float = typer.Option(SequenceSpec.prior_rot_deg, help="Prior spread of the grasp rotation."),
+    out: Path = typer.Option(None, "--out", "-o", help="Write per-step poses (and errors) as CSV."),
+    plot: Path = typer.Option(None, "--plot", help="Figure of the first run: .png (one panel per phase), "
+                              ".gif or .mp4 (every step)."),
+    as_json: bool = typer.Option(False, "--json", help="Print per-phase errors and speed as JSON."),
+) -> None:
+    """Track an object's 6-DoF pose from touch alone with a particle filter.
+
+    Without --recording, runs seeded simulated grasps built from the pad physics (one finger,
+    both fingers, in-hand rotation, slip) and reports errors against the known truth: ADD,
+    ADD-S, rotation, rotation modulo the object's symmetry, and the error along its axis.
+    """
+    try:
+        obj, field = _object_and_field(obj_name)
+        config = FilterConfig(particles=particles)
+        if recording is not None:
+            _track_recording(recording, obj, field, config, threshold, prior_trans_mm, prior_rot_deg, out, plot,
+                             as_json)
+            return
+        spec = SequenceSpec(seed=seed, threshold_counts=threshold, prior_trans_mm=prior_trans_mm,
+                            prior_rot_deg=prior_rot_deg)
+        with Progress(TextColumn("simulated grasps"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                      console=console, transient=True) as bar:
+            task = bar.add_task("", total=sequences)
+            summary, results = benchmark(obj, field, sequences, seed, config, spec,
+                                         progress=lambda: bar.advance(task))
+        if out is not None:
+            pts = obj.surface_points()
+            rows = []
+            for res in results:
+                rows += estimate_rows(f"seed{res.sequence.spec.seed}", res.estimates,
+                                      [s.truth for s in res.sequence.steps],
+                                      [s.phase for s in res.sequence.steps], obj, pts)
+            write_csv(out, rows)
+        if plot is not None:
+            first = results[0]
+            from vitac_hw.pose.plot import plot_track
+
+            plot_track(plot, obj, first.estimates, [s.truth for s in first.sequence.steps],
+                       [s.phase for s in first.sequence.steps])
+    except UserError as exc:
+        fail(str(exc))
+    summary["particles"] = particles
+    if as_json:
+        print_json(summary)
+        return
+    _print_summary(summary)
+
+
+def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config: FilterConfig, threshold: float,
+                     prior_trans_mm: float, prior_rot_deg: float, out: Path | None, plot: Path | None,
+                     as_json: bool) -> None:
+    readings, baseline = recording_readings(path)
+    grip = GripperModel()
+    first = readings[0]
+    grasp_to_ee = np.eye(4)
+    grasp_to_ee[:3, 3] = grasp_pivot(grip, np.eye(4), 0.0)
+    prior = first.ee_pose @ grasp_to_ee @ obj.grasp
+    estimates = track(readings, obj, field, prior, prior_trans_mm, prior_rot_deg, baseline, threshold, config, grip)
+    labels = ["recording"] * len(estimates)
+    if out is not None:
+        write_csv(out, estimate_rows(path.stem, estimates, [None] * len(estimates), labels, obj,
+                                     obj.surface_points()))
+    if plot is not None:
+        from vitac_hw.pose.plot import plot_track
+
+        plot_track(plot, obj, estimates, [None] * len(estimates), labels)
+    last = estimates[-1]
+    summary = {
+        "recording": str(path), "object": obj.name, "updates": len(estimates),
+        "contacts_median": float(np.median([e.contacts for e in estimates])),
+        "final_modes": [{"weight": m.weight, "pose": m.pose.ravel().tolist(), "spread_mm": m.spread_mm,
+                         "spread_deg": m.spread_deg} for m in last.modes],
+        "speed": {"step_ms_median": 1e3 * statistics.median(e.step_s for e in estimates)},
+    }
+    if as_json:
+        print_json(summary)
+    else:
+        console.print(f"{len(estimates)} updates; final estimate has {len(last.modes)} mode(s)")
+        for m in last.modes:
+            console.print(f"  weight {m.weight:.2f}: position {np.round(m.pose[:3, 3], 1)} mm, "
+                          f"spread {m.spread_mm:.1f} mm / {m.spread_deg:.1f} deg")
+
+
+def _print_summary(s: dict) -> None:
+    t = Table("phase", "ADD mm", "ADD-S mm", "rot deg", "rot (sym) deg", "along axis mm",
+              title=f"{s['object']}: medians over {s['sequences']} simulated grasp(s)")
+    for phase, e in s["phases"].items():
+        t.add_row(phase, *(f"{e[k]:.2f}" for k in ("add_mm_median", "add_s_mm_median", "rot_deg_median",
+                                                      "rot_sym_deg_median", "along_axis_mm_median")))
+    console.print(t)
+    two, one = s["two_fingers"], s["one_finger"]
+    console.print(f"both fingers after {two['updates']} updates: ADD-S {two['add_s_mm_median']:.2f} mm, "
+                  f"rotation (sym) {two['rot_sym_deg_median']:.2f} deg, "
+                  f"along axis {two['along_axis_mm_median']:.2f} mm")
+    console.print(f"one finger: truth within a mode in {100 * one['truth_covered_fraction']:.0f} % of grasps, "
+                  f"median {one['modes_median']:.0f} mode(s); update {s['speed']['step_ms_median']:.1f} ms")
+
+
+@bench_app.command("pose")
+def bench_pose(
+    particles: int = typer.Option(2000, min=10, help="Particles."),
+    contacts: int = typer.Option(64, min=1, help="Active contacts per update."),
+    repeats: int = typer.Option(30, min=3, help="Timed repetitions (the median is reported)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Likelihood evaluations per second (particle x contact) and full update rate, on one core."""
+    obj, field = _object_and_field("hexkey")
+    grip = GripperModel()
+    seq = simulate(obj, SequenceSpec(seed=0))
+    step = next(s for s in seq.steps if s.phase == "two_fingers")
+    full = observe(grip, step.ee_pose, step.opening_mm, step.counts - seq.baseline, SequenceSpec.threshold_counts)
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(full.contacts), contacts, replace=len(full.contacts) < contacts)
+    obs = Observation(full.contacts[pick], full.free, full.behind[pick])
+    pf = ParticleFilter(field, obj.mesh.centroid, FilterConfig(particles=particles), seed=0)
+    pivot = grasp_pivot(grip, step.ee_pose, step.opening_mm)
+
+    def timed(fn) -> float:
+        fn()
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+        return statistics.median(times)
+
+    contacts_only = Observation(obs.contacts)
+    pf.initialize(step.truth, 2.0, 3.0)
+    lik_s = timed(lambda: pf.costs(contacts_only))
+
+    update_times = []
+    for _ in range(repeats + 1):
+        pf.initialize(step.truth, 2.0, 3.0)     # keeps every timed update comparable (and it resamples)
+        start = time.perf_counter()
+        pf.predict(np.eye(4), pivot)
+        pf.update(obs)
+        update_times.append(time.perf_counter() - start)
+    step_s = statistics.median(update_times[1:])
+    modes_s = timed(pf.modes)
+    result = {
+        "evals_per_s": particles * contacts / lik_s,
+        "step_hz": 1.0 / step_s,
+        "particles": particles,
+        "contacts": contacts,
+        "free_probes": len(obs.free),
+        "behind_probes": len(obs.behind),
+        "likelihood_ms": 1e3 * lik_s,
+        "step_ms": 1e3 * step_s,
+        "modes_ms": 1e3 * modes_s,
+    }
+    if as_json:
+        print_json(result)
+        return
+    console.print(f"{result['evals_per_s'] / 1e6:.1f} M particle x contact evaluations/s; update "
+                  f"{result['step_ms']:.2f} ms ({result['step_hz']:.0f} Hz) with {particles} particles, "
+                  f"{contacts} contacts, {len(obs.free)} free + {len(obs.behind)} behind probes; "
+                  f"clustering {result['modes_ms']:.2f} ms")

@@ -1,0 +1,80 @@
+"""Tracker input from a recording: two boards' raw bytes plus the gripper's pose events.
+
+Finger assignment: a stream whose header entry has ``"finger": 0`` or ``1`` is that finger;
+otherwise the recording's streams in id order are finger 0 and finger 1 (one stream: finger 1
+reads nothing). Gripper state comes from events ``{"type": "gripper", "ee_pose": [16 floats,
+row-major, base frame, mm], "opening_mm": float}``; each frame of finger 0 is paired with the
+latest gripper event and the latest finger-1 frame that arrived before it. The recording is
+assumed to start before contact: the median of its first frames is each pad's baseline.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vitac_hw.errors import UserError
+from vitac_hw.io.recording import Recording
+from vitac_hw.pose.track import Reading
+
+BASELINE_FRAMES = 10
+
+
+def gripper_events(rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(host times, (n, 4, 4) EE poses, openings) of the gripper events; UserError when there are none."""
+    events = rec.events("gripper")
+    if not events:
+        raise UserError(f"{rec.path} has no gripper events ({{'type': 'gripper', 'ee_pose': [...16], "
+                        "'opening_mm': ...}}); the tracker needs the gripper pose to place the pads")
+    times, poses, openings = [], [], []
+    for t, ev in events:
+        try:
+            pose = np.asarray(ev["ee_pose"], float).reshape(4, 4)
+            opening = float(ev["opening_mm"])
+        except (KeyError, TypeError, ValueError):
+            raise UserError(f"{rec.path}: the gripper event at t={t:.3f} needs a 16-number ee_pose and "
+                            "opening_mm") from None
+        times.append(t)
+        poses.append(pose)
+        openings.append(opening)
+    return np.asarray(times), np.asarray(poses), np.asarray(openings)
+
+
+def _finger_streams(rec: Recording) -> list[int | None]:
+    ids = rec.stream_ids()
+    by_finger = {int(s["finger"]): int(s.get("id", i)) for i, s in enumerate(rec.streams) if "finger" in s}
+    if by_finger:
+        return [by_finger.get(0), by_finger.get(1)]
+    return (ids + [None, None])[:2]
+
+
+def recording_readings(path: str | Path, rate_hz: float = 10.0) -> tuple[list[Reading], np.ndarray]:
+    """Readings at up to ``rate_hz`` and the (2, rows, cols) baseline, from a recording file."""
+    rec = Recording(path)
+    g_t, g_pose, g_open = gripper_events(rec)
+    s0, s1 = _finger_streams(rec)
+    d0 = rec.decode(s0) if s0 is not None else None
+    if d0 is None or d0.batch is None:
+        raise UserError(f"{rec.path} holds no frames from finger 0's board")
+    samples0, t0 = d0.batch.samples.astype(float), d0.host_time
+    d1 = rec.decode(s1) if s1 is not None else None
+    if d1 is not None and d1.batch is not None:
+        if d1.batch.samples.shape[1:] != samples0.shape[1:]:
+            raise UserError(f"{rec.path}: the two boards send different frame sizes")
+        samples1, t1 = d1.batch.samples.astype(float), d1.host_time
+    else:
+        samples1, t1 = np.zeros((1, *samples0.shape[1:])), np.array([-np.inf])
+    baseline = np.stack([np.median(samples0[:BASELINE_FRAMES], axis=0), np.median(samples1[:BASELINE_FRAMES], axis=0)])
+    readings: list[Reading] = []
+    last = -np.inf
+    for i, t in enumerate(t0):
+        g = np.searchsorted(g_t, t, side="right") - 1
+        if g < 0 or t - last < 1.0 / rate_hz - 1e-9:
+            continue
+        j = max(int(np.searchsorted(t1, t, side="right")) - 1, 0)
+        readings.append(Reading(float(t), g_pose[g], float(g_open[g]), np.stack([samples0[i], samples1[j]])))
+        last = t
+    if not readings:
+        raise UserError(f"{rec.path}: no frame arrived after the first gripper event")
+    return readings, baseline

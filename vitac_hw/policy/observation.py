@@ -19,7 +19,6 @@ from vitac_hw.pad.geometry import PadGeometry, pad_geometry
 from vitac_hw.points import tactile_points
 from vitac_hw.policy.sampling import Box, farthest_point_sampling, merge_and_crop, thin_to
 
-COLUMNS = ("x", "y", "z", "feature", "is_visual", "is_tactile")
 N_VISUAL = 512
 
 TactileTransform = Callable[[np.ndarray, PadGeometry], tuple[np.ndarray, PadGeometry]]

@@ -75,7 +75,10 @@ class SessionConfig:
     baud: int = 2_000_000
 
     def digest(self) -> str:
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+        """Fingerprint of the session plan. Ports are left out: a board may come back on another
+        device after a replug; a journal from another (simulated) pad is caught on replay instead."""
+        plan = {k: v for k, v in asdict(self).items() if k not in ("port", "gauge")}
+        return hashlib.sha256(json.dumps(plan, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def is_sim(url: str) -> bool:

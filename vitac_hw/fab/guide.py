@@ -81,6 +81,8 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
     if board is None:
         res.warnings.append(f"board BOM pending: {src.note}")
     placements = board_parts.read_kicad_pos(src.pos) if src.pos else []
+    if board is not None and not placements:
+        res.warnings.append("board placement pending: no position file with placed parts yet")
     if src.bom and src.bom.parent == out_dir / "board":
         res.files.append(src.bom)
     if placements:
@@ -280,8 +282,9 @@ Then:
     vitac-hw view --port /dev/ttyUSB0
 
 An idle pad streams about {light['idle_counts'][0]:.0f}-{light['idle_counts'][1]:.0f} counts per unit
-(plus the ADC offset); a 1 N press on one unit reads about {light['pressed_1n_counts'][0]:.0f}-
-{light['pressed_1n_counts'][1]:.0f} of {light['full_scale']}. Press the corner at unit (0, 0): cell 0 must light.
+(plus the ADC offset); a 1 N press on one unit reads about
+{light['pressed_1n_counts'][0]:.0f}-{light['pressed_1n_counts'][1]:.0f} of {light['full_scale']}.
+Press the corner at unit (0, 0): cell 0 must light.
 If a mirrored corner lights instead, a cable is reversed (pin 1 on pin {d.connector.pins}) or the pad is
 mounted flipped. Try the whole flow without hardware on a simulated board: `vitac-hw view --port sim://pad1`.
 
@@ -320,9 +323,10 @@ def board_page(d: PadDesign, board: dict | None, src: board_parts.BoardSources,
         if placements:
             body += "\n![Placement](board/placement.png)\n"
     nr, nc = d.sections()[0][0], d.sections()[0][1]
+    boards = "one board" if d.readout.boards == 1 else f"{d.readout.boards} boards"
     return f"""# Reading board: assembly and bring-up
 
-One board reads one {len(nr)} x {len(nc)} section ({d.readout.boards} board(s) for {d.name}): an Arduino Nano,
+One board reads one {len(nr)} x {len(nc)} section ({boards} for {d.name}): an Arduino Nano,
 two 74HC595 shift registers driving the rows and a CD74HC4067 mux selecting the sensed column, pulled down by
 the 10 kOhm reference resistor into A0. Pin map: `kicad/pinmap.toml`.
 

@@ -17,7 +17,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
+from matplotlib.transforms import Bbox  # noqa: E402
 
 LAYERS = {  # name: (RGB for PDF/SVG, DXF ACI colour)
     "cut": ((1.0, 0.0, 0.0), 1),
@@ -54,6 +56,7 @@ class Sheet:
     width_mm: float
     height_mm: float
     shapes: list[Shape] = field(default_factory=list)
+    preview_mm: tuple[float, float, float, float] | None = None   # x0, y0, x1, y1 shown in the PNG preview
 
     def polygon(self, pts: Iterable[Point], layer: str = "cut") -> None:
         self.shapes.append(Shape("polygon", _pts(pts), layer))
@@ -117,7 +120,10 @@ def write_png(sheet: Sheet, path: Path, dpi: int = 110) -> None:
     with matplotlib.rc_context(_RC):
         fig = _figure(sheet, dpi)
         fig.patch.set_facecolor("white")
-        fig.savefig(path, dpi=dpi)
+        box = None
+        if sheet.preview_mm is not None:
+            box = Bbox(np.array(sheet.preview_mm, float).reshape(2, 2) / MM_PER_INCH)
+        fig.savefig(path, dpi=dpi, bbox_inches=box)
         plt.close(fig)
 
 

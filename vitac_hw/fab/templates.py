@@ -87,6 +87,7 @@ class _Page:
         for line in notes:
             self.sheet.text((m, y), line, size_mm=2.6)
             y -= NOTE_LINE_MM
+        self.sheet.preview_mm = (m - 4, y, pw - m + 4, ph - m + 4)
 
     def _scale_bar(self, x: float, y: float) -> None:
         s = self.sheet

@@ -290,9 +290,15 @@ mounted flipped. Try the whole flow without hardware on a simulated board: `vita
 
 ## 9. Dead lines
 
-A broken thread shows as a whole row or column that never responds. Run the calibration tool's dead-line
-check (`vitac-hw calibrate --help`), then confirm with the meter (step 6): an open thread reads OL from its pin.
-Re-seat the connector joint or replace the thread; a pad with a dead line still works, with that line masked.
+A broken thread shows as a whole row or column that never responds. The calibration tool finds dead units
+and dead lines as one of its steps (with a force gauge; `vitac-hw calibrate --help`):
+
+    vitac-hw calibrate {d.name}-1 --port /dev/ttyUSB0 --gauge mark10:/dev/ttyUSB1
+
+and writes them into the pad's calibration record and report. Confirm a reported dead line with the meter
+(step 6): an open thread reads OL from its pin. Re-seat the connector joint or replace the thread; a pad with
+a dead line still works, with that line masked. Rehearse on the simulated rig, where about one pad in three has
+a dead line: `vitac-hw calibrate demo --port "sim://demo?seed=3" --gauge sim://gauge`.
 """
 
 

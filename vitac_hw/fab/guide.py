@@ -297,8 +297,8 @@ and dead lines as one of its steps (with a force gauge; `vitac-hw calibrate --he
 
 and writes them into the pad's calibration record and report. Confirm a reported dead line with the meter
 (step 6): an open thread reads OL from its pin. Re-seat the connector joint or replace the thread; a pad with
-a dead line still works, with that line masked. Rehearse on the simulated rig, where about one pad in three has
-a dead line: `vitac-hw calibrate demo --port "sim://demo?seed=3" --gauge sim://gauge`.
+a dead line still works, with that line masked. Rehearse on the simulated rig, where `dead=1` gives the pad a
+broken thread: `vitac-hw calibrate demo --port "sim://demo?seed=4&dead=1" --gauge sim://gauge`.
 """
 
 

@@ -149,8 +149,10 @@ def parts() -> list[Part]:
               "Texas Instruments", 1.05, "Column sense mux to A0", mux_nets)
     j1 = Part("J1", "FFC_16", "ROWS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
               "Pad row threads (driven)", {str(k + 1): f"ROW{k}" for k in range(16)})
+    # J2 numbers the columns from its far end (COLk on pin 16-k): it faces the mux, whose channels run the
+    # other way round the package, so this keeps the 16 column lines from crossing (docs/board.md).
     j2 = Part("J2", "FFC_16", "COLS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
-              "Pad column threads (sensed)", {str(k + 1): f"COL{k}" for k in range(16)})
+              "Pad column threads (sensed)", {str(16 - k): f"COL{k}" for k in range(16)})
     r1 = Part("R1", "R", ohm_value(r_ref_ohm()), "R_0603_1608Metric", "RC0603FR-0710KL", "Yageo", 0.10,
               "R_ref, sense pull-down on A0 (docs/board.md)", {"1": pm["ADC_SENSE"]["net"], "2": "GND"})
     r2 = Part("R2", "R", "1k", "R_0603_1608Metric", "RC0603FR-071KL", "Yageo", 0.10, "Power LED current limit",

@@ -34,8 +34,8 @@ class FilterConfig:
     free_margin_mm: float = 0.4      # object may sink this far into a pad unit that reads nothing
     free_weight: float = 1.0
     behind_mm: float = 2.0           # depth behind a pressed unit that must be outside the object
-    motion_trans_mm: float = 0.3     # diffusion per update on top of the gripper motion
-    motion_rot_deg: float = 0.6
+    motion_trans_mm: float = 0.4     # diffusion per update on top of the gripper motion
+    motion_rot_deg: float = 1.2
     rough_trans_mm: float = 0.25     # roughening after resampling
     rough_rot_deg: float = 0.5
     mode_trans_mm: float = 4.0       # particles within this of a mode's seed belong to it ...

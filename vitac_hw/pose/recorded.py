@@ -70,7 +70,7 @@ def recording_readings(path: str | Path, rate_hz: float = 10.0) -> tuple[list[Re
     last = -np.inf
     for i, t in enumerate(t0):
         g = np.searchsorted(g_t, t, side="right") - 1
-        if g < 0 or t - last < 1.0 / rate_hz - 1e-9:
+        if g < 0 or t - last < 0.95 / rate_hz:            # 5 % slack for jittery host clocks
             continue
         j = max(int(np.searchsorted(t1, t, side="right")) - 1, 0)
         readings.append(Reading(float(t), g_pose[g], float(g_open[g]), np.stack([samples0[i], samples1[j]])))

@@ -240,3 +240,15 @@ def test_calibrated_export_applies_each_streams_record(tmp_path):
     swapped = run("export", "-r", str(rec), "--out", str(tmp_path / "bad.zarr"), "-c", str(dirs[1]), "-c", str(dirs[0]))
     assert swapped.returncode == 2
     assert "reports pad id 'left-pad', this calibration is for 'right-pad'" in swapped.stderr
+
+
+def test_linear_rule_interpolates_between_recorded_frames(tmp_path):
+    truth = write_recording(tmp_path / "l.vtrec", 1.43, seed=5)
+    proc = run("export", "-r", str(tmp_path / "l.vtrec"), "--out", str(tmp_path / "l.zarr"), "--rule", "linear")
+    assert proc.returncode == 0, proc.stderr
+    _, data = _plain_zarr(tmp_path / "l.zarr")
+    k = data["tactile"][:, :, 5, 5].astype(float) * 1023
+    fractional = np.stack([np.interp(data["timestamp"], truth[p], np.arange(len(truth[p]))) for p in (0, 1)], 1)
+    assert (np.abs(k - fractional).max(axis=0) / [33.0, 150.0] < 1.5e-3).all()  # clock fit good to ~1 ms
+    # pad 0's ticks fall between its frames (pad 1's land on frames: 150 FPS, first tick on its first frame)
+    assert np.abs(k[:, 0] - np.floor(fractional[:, 0])).max() > 0.3

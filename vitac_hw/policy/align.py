@@ -118,16 +118,37 @@ def fit_clock(board_s: np.ndarray, host_s: np.ndarray) -> ClockMap:
     """Map a board clock onto the host clock from the host arrival time of each frame.
 
     Why not use arrival times directly: frames arrive in USB chunks, so several share one host
-    time and their spacing is jitter, while the board's stamps are exact. The rate is a least-
-    squares fit (a board resonator runs up to ~0.5% off); the offset is the lower envelope
-    (the least-delayed frame), since arrival can only be late.
+    time and their spacing is jitter, while the board's stamps are exact. Arrival can only be
+    late, by a delay with a hard floor, so the map is the line *under* every (board, arrival)
+    point that stays closest to them on average: the lower-convex-hull edge spanning the mean
+    board time (the linear-programming clock fit used for network clock sync). Its slope is the
+    board's rate (a resonator runs up to ~0.5% off).
     """
     b = check_times(board_s, np.asarray(host_s).size, "board clock")
     h = np.asarray(host_s, float)
     if not np.isfinite(h).all():
         raise UserError("host arrival times must be finite")
-    rate = float(np.polyfit(b - b[0], h, 1)[0]) if b.size >= 2 else 1.0
+    x, y = b - b[0], h
+    hull = _lower_hull(x, y)
+    if len(hull) < 2:
+        return ClockMap(float(b[0]), float(y.min()), 1.0)
+    edge = min(int(np.searchsorted(x[hull], x.mean(), side="right")), len(hull) - 1)
+    i, j = hull[edge - 1] if edge > 0 else hull[0], hull[edge] if edge > 0 else hull[1]
+    rate = float((y[j] - y[i]) / (x[j] - x[i]))
     if not rate > 0:
         raise UserError(f"host arrival times run backwards against the board clock (rate {rate:.3g})")
-    host0 = float(np.min(h - rate * (b - b[0])))
-    return ClockMap(float(b[0]), host0, rate)
+    return ClockMap(float(b[0]), float(y[i] - rate * x[i]), rate)
+
+
+def _lower_hull(x: np.ndarray, y: np.ndarray) -> list[int]:
+    """Indices of the lower convex hull of points sorted by strictly increasing x (monotone chain)."""
+    hull: list[int] = []
+    for k in range(x.size):
+        while len(hull) >= 2:
+            i, j = hull[-2], hull[-1]
+            if (x[j] - x[i]) * (y[k] - y[i]) - (y[j] - y[i]) * (x[k] - x[i]) <= 0:
+                hull.pop()
+            else:
+                break
+        hull.append(k)
+    return hull

@@ -38,6 +38,7 @@ def _root(
 
 # Command modules (each registers its commands on import). One line per module, keep sorted.
 # Each line looks like: from vitac_hw.cli import stream_cmds  # noqa: E402,F401
+from vitac_hw.cli import board_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import calibrate_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import fab_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import policy_cmds  # noqa: E402,F401,I001

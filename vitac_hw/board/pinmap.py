@@ -1,0 +1,144 @@
+"""The one pin map (``kicad/pinmap.toml``): read it, check it is self-consistent, check the schematic obeys it.
+
+Facts used (independent of the schematic): the Arduino Nano header numbering and its
+ATmega328P port bits, the 74HC595 and CD74HC4067 pinouts from the TI datasheets. A wiring
+change made in only one place (pin map or schematic) shows up as a problem here.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from vitac_hw.board.kicad import KICAD_DIR
+from vitac_hw.board.netlist import Netlist
+from vitac_hw.errors import UserError
+
+PINMAP_PATH = KICAD_DIR / "pinmap.toml"
+
+# Arduino Nano header: pin label -> (header pin number, ATmega328P port, bit). Pins 1-15 and 16-30 as on the module.
+NANO_PINS: dict[str, tuple[str, str, int]] = {
+    "D1": ("1", "D", 1), "D0": ("2", "D", 0), "D2": ("5", "D", 2), "D3": ("6", "D", 3), "D4": ("7", "D", 4),
+    "D5": ("8", "D", 5), "D6": ("9", "D", 6), "D7": ("10", "D", 7), "D8": ("11", "B", 0), "D9": ("12", "B", 1),
+    "D10": ("13", "B", 2), "D11": ("14", "B", 3), "D12": ("15", "B", 4), "D13": ("16", "B", 5),
+    "A0": ("19", "C", 0), "A1": ("20", "C", 1), "A2": ("21", "C", 2), "A3": ("22", "C", 3), "A4": ("23", "C", 4),
+    "A5": ("24", "C", 5),
+}
+HC595 = {"SER": "14", "SRCLK": "11", "RCLK": "12", "QH'": "9"}
+HC4067 = {"COM": "1", "S0": "10", "S1": "11", "S2": "14", "S3": "13", "~{E}": "15"}
+
+# Which chip pins each signal must reach: (part value, pin name, how many such parts).
+ENDPOINTS: dict[str, list[tuple[str, str, int]]] = {
+    "SR_DATA": [("74HC595", "SER", 1)],
+    "SR_CLOCK": [("74HC595", "SRCLK", 2)],
+    "SR_LATCH": [("74HC595", "RCLK", 2)],
+    "MUX_S0": [("CD74HC4067", "S0", 1)],
+    "MUX_S1": [("CD74HC4067", "S1", 1)],
+    "MUX_S2": [("CD74HC4067", "S2", 1)],
+    "MUX_S3": [("CD74HC4067", "S3", 1)],
+    "MUX_EN": [("CD74HC4067", "~{E}", 1)],
+    "ADC_SENSE": [("CD74HC4067", "COM", 1)],
+}
+DATASHEET_PINS = {"74HC595": HC595, "CD74HC4067": HC4067}
+
+
+@dataclass(frozen=True)
+class Signal:
+    name: str
+    nano: str
+    port: str
+    bit: int
+    net: str
+
+
+def parse_pinmap(data: dict) -> dict[str, Signal]:
+    """Validate the parsed TOML; errors name the signal and the field."""
+    if data.get("schema") != 1:
+        raise UserError("pin map: 'schema' must be 1")
+    signals = data.get("signals")
+    if not isinstance(signals, dict) or not signals:
+        raise UserError("pin map: no [signals.*] tables")
+    out = {}
+    for name, sig in signals.items():
+        for key, typ in (("nano", str), ("port", str), ("bit", int), ("net", str)):
+            if not isinstance(sig.get(key), typ):
+                raise UserError(f"pin map: signals.{name}.{key} missing or not a {typ.__name__}")
+        out[name] = Signal(name, sig["nano"], sig["port"], sig["bit"], sig["net"])
+    missing = sorted(set(ENDPOINTS) - set(out))
+    if missing:
+        raise UserError(f"pin map: missing signals {', '.join(missing)}")
+    return out
+
+
+def load_pinmap(path: Path = PINMAP_PATH) -> dict[str, Signal]:
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise UserError(f"cannot read pin map {path}: {exc.strerror}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"pin map {path} is not valid TOML: {exc}") from exc
+    return parse_pinmap(data)
+
+
+def self_check(signals: dict[str, Signal]) -> list[str]:
+    """Problems inside the pin map: unknown Nano labels, port/bit that disagree with the label, reused pins."""
+    problems = []
+    seen: dict[str, str] = {}
+    for s in signals.values():
+        if s.nano not in NANO_PINS:
+            problems.append(f"{s.name}: '{s.nano}' is not a usable Nano pin")
+            continue
+        _, port, bit = NANO_PINS[s.nano]
+        if (s.port, s.bit) != (port, bit):
+            problems.append(f"{s.name}: Nano {s.nano} is P{port}{bit}, the pin map says P{s.port}{s.bit}")
+        if s.nano in seen:
+            problems.append(f"{s.name}: Nano {s.nano} already used by {seen[s.nano]}")
+        seen[s.nano] = s.name
+    return problems
+
+
+def check_netlist(signals: dict[str, Signal], netlist: Netlist, nano_ref: str = "A1") -> list[str]:
+    """Problems between the pin map and the schematic netlist; empty when every signal is wired as mapped."""
+    problems = self_check(signals)
+    by_value: dict[str, list[str]] = {}
+    for ref, value in netlist.values.items():
+        by_value.setdefault(value, []).append(ref)
+    for part, pins in DATASHEET_PINS.items():  # symbol pin numbers must follow the datasheet
+        for ref in by_value.get(part, []):
+            for name, number in pins.items():
+                if netlist.pin_named(ref, name) not in (None, number):
+                    problems.append(f"{ref} ({part}): pin {name} is {netlist.pin_named(ref, name)}, "
+                                    f"datasheet says {number}")
+    for s in signals.values():
+        if s.nano not in NANO_PINS:
+            continue
+        header_pin = NANO_PINS[s.nano][0]
+        net = netlist.net_of(nano_ref, header_pin)
+        if net != s.net:
+            problems.append(f"{s.name}: Nano {s.nano} (pin {header_pin}) is on net {net!r}, pin map says {s.net!r}")
+            continue
+        for part, pin_name, count in ENDPOINTS.get(s.name, []):
+            number = DATASHEET_PINS[part][pin_name]
+            hits = [ref for ref in by_value.get(part, []) if netlist.net_of(ref, number) == s.net]
+            if len(hits) != count:
+                problems.append(f"{s.name}: net {s.net} reaches {pin_name} (pin {number}) of {len(hits)} "
+                                f"{part}, expected {count}")
+    problems += _chain_problems(signals, netlist, by_value.get("74HC595", []))
+    return problems
+
+
+def _chain_problems(signals: dict[str, Signal], netlist: Netlist, registers: list[str]) -> list[str]:
+    """SR_DATA enters one register, whose QH' feeds the other's SER: a 16-bit chain."""
+    if len(registers) != 2 or "SR_DATA" not in signals:
+        return [f"expected two 74HC595, found {len(registers)}"]
+    data_net = signals["SR_DATA"].net
+    first = [r for r in registers if netlist.net_of(r, HC595["SER"]) == data_net]
+    if len(first) != 1:
+        return []  # already reported as an endpoint problem
+    second = next(r for r in registers if r != first[0])
+    chain = netlist.net_of(first[0], HC595["QH'"])
+    if chain is None or netlist.net_of(second, HC595["SER"]) != chain:
+        return [f"{first[0]} QH' does not feed {second} SER: the registers are not daisy-chained"]
+    return []

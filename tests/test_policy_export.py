@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
+from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
 
+from vitac_hw.cli.app import main
 from vitac_hw.io.recording import Kind, RecordingWriter
 from vitac_hw.protocol import encode_frame
 
 HOST0 = 1_700_000_000.0
-VITAC = [sys.executable, "-c", "from vitac_hw.cli.app import main; main()"]
 
 
 def _ee_pose(t: float) -> np.ndarray:
@@ -62,7 +65,15 @@ def write_recording(path: Path, seconds: float, fps=(33.0, 150.0), rates=(1.002,
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*VITAC, *args], capture_output=True, text=True)
+    """The `vitac-hw` entry point in this process (no interpreter start-up per call), outputs captured."""
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with mock.patch.object(sys, "argv", ["vitac-hw", *args]), redirect_stdout(out), redirect_stderr(err):
+        try:
+            main()
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(scope="module")

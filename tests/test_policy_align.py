@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from vitac_hw.errors import UserError
 from vitac_hw.policy.align import align, fit_clock, policy_ticks
@@ -78,3 +80,22 @@ def test_bad_timestamps_get_clear_errors():
         policy_ticks([np.array([0.0, 1.0]), np.array([2.0, 3.0])])
     with pytest.raises(UserError, match="unknown alignment rule"):
         align(np.array([0.0, 1.0]), np.zeros(2), np.array([0.5]), rule="nearest")
+
+
+@settings(max_examples=60, deadline=None)
+@given(steps=st.lists(st.floats(1e-3, 0.05), min_size=2, max_size=80), phase=st.floats(0.0, 0.2),
+       rate=st.sampled_from([5.0, 10.0, 30.0]))
+def test_alignment_rules_hold_for_any_increasing_stream(steps, phase, rate):
+    t = 3.0 + np.cumsum(steps)
+    values = np.cos(t)
+    ticks = t[0] + phase + np.arange(0.0, t[-1] - t[0] - phase, 1.0 / rate)
+    assume(ticks.size > 0)
+    latest = align(t, values, ticks, "latest")
+    linear = align(t, values, ticks, "linear")
+    used = t[latest.index]
+    assert np.all(used <= ticks) and np.allclose(latest.age_s, ticks - used)
+    later = latest.index + 1 < t.size
+    assert np.all(t[latest.index[later] + 1] > ticks[later])
+    lo = np.minimum(values[latest.index], values[np.minimum(latest.index + 1, t.size - 1)])
+    hi = np.maximum(values[latest.index], values[np.minimum(latest.index + 1, t.size - 1)])
+    assert np.all((linear.values >= lo - 1e-12) & (linear.values <= hi + 1e-12))

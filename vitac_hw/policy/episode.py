@@ -162,7 +162,10 @@ def episode_from_recording(rec: Recording, options: EpisodeOptions | None = None
         model = GripperModel(opt.geometry, opt.finger_base_mm)
         points = []
         for k in range(ticks.size):
-            fingers = {a: model.finger_poses(pose[k, i], float(opening[k, i])) for i, a in enumerate(arms)}
+            try:
+                fingers = {a: model.finger_poses(pose[k, i], float(opening[k, i])) for i, a in enumerate(arms)}
+            except UserError as exc:
+                raise UserError(f"{rec.path.name} at {ticks[k] - ticks[0]:.2f} s into the episode: {exc}") from None
             finger_poses = [fingers[i // 2][i % 2] for i in range(len(tactile))]
             points.append(tactile_rows([r[k] for r in readings], finger_poses, opt.geometry, opt.transforms))
         data["gripper_pose"] = pose.astype(np.float32)

@@ -23,6 +23,7 @@ from vitac_hw.pose.field import DistanceField, distance_field
 from vitac_hw.pose.filter import FilterConfig, Observation, ParticleFilter
 from vitac_hw.pose.objects import ObjectModel, load_object
 from vitac_hw.pose.observe import grasp_pivot, observe
+from vitac_hw.pose.plot import check_plot_path, plot_track
 from vitac_hw.pose.recorded import recording_readings
 from vitac_hw.pose.sequences import SequenceSpec, simulate
 from vitac_hw.pose.track import track
@@ -65,6 +66,8 @@ def pose(
     ADD-S, rotation, rotation modulo the object's symmetry, and the error along its axis.
     """
     try:
+        if plot is not None:
+            check_plot_path(plot)
         obj, field = _object_and_field(obj_name)
         config = FilterConfig(particles=particles)
         if recording is not None:
@@ -88,8 +91,6 @@ def pose(
             write_csv(out, rows)
         if plot is not None:
             first = results[0]
-            from vitac_hw.pose.plot import plot_track
-
             plot_track(plot, obj, first.estimates, [s.truth for s in first.sequence.steps],
                        [s.phase for s in first.sequence.steps])
     except UserError as exc:
@@ -116,8 +117,6 @@ def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config:
         write_csv(out, estimate_rows(path.stem, estimates, [None] * len(estimates), labels, obj,
                                      obj.surface_points()))
     if plot is not None:
-        from vitac_hw.pose.plot import plot_track
-
         plot_track(plot, obj, estimates, [None] * len(estimates), labels)
     last = estimates[-1]
     summary = {
@@ -166,42 +165,47 @@ def bench_pose(
     full = observe(grip, step.ee_pose, step.opening_mm, step.counts - seq.baseline, SequenceSpec.threshold_counts)
     rng = np.random.default_rng(0)
     pick = rng.choice(len(full.contacts), contacts, replace=len(full.contacts) < contacts)
-    obs = Observation(full.contacts[pick], full.free, full.behind[pick])
+    obs = Observation(full.contacts[pick], full.free, full.behind)
     pf = ParticleFilter(field, obj.mesh.centroid, FilterConfig(particles=particles), seed=0)
     pivot = grasp_pivot(grip, step.ee_pose, step.opening_mm)
 
-    def timed(fn) -> float:
-        fn()
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
+    def timed(fn, setup=None) -> tuple[float, float]:
+        """Median (CPU seconds of this thread, wall seconds) of ``fn``; CPU time is what one core spends,
+        unaffected by other processes sharing the machine."""
+        cpu, wall = [], []
+        for k in range(repeats + 1):
+            if setup:
+                setup()
+            c0, w0 = time.thread_time(), time.perf_counter()
             fn()
-            times.append(time.perf_counter() - start)
-        return statistics.median(times)
+            if k:                                      # the first run warms caches
+                cpu.append(time.thread_time() - c0)
+                wall.append(time.perf_counter() - w0)
+        return statistics.median(cpu), statistics.median(wall)
+
+    def update() -> None:
+        pf.predict(np.eye(4), pivot)
+        pf.update(obs)
 
     contacts_only = Observation(obs.contacts)
     pf.initialize(step.truth, 2.0, 3.0)
-    lik_s = timed(lambda: pf.costs(contacts_only))
-
-    update_times = []
-    for _ in range(repeats + 1):
-        pf.initialize(step.truth, 2.0, 3.0)     # keeps every timed update comparable (and it resamples)
-        start = time.perf_counter()
-        pf.predict(np.eye(4), pivot)
-        pf.update(obs)
-        update_times.append(time.perf_counter() - start)
-    step_s = statistics.median(update_times[1:])
-    modes_s = timed(pf.modes)
+    lik_cpu, lik_wall = timed(lambda: pf.costs(contacts_only))
+    # Re-spreading the particles before each update keeps them comparable (every one resamples).
+    step_cpu, step_wall = timed(update, setup=lambda: pf.initialize(step.truth, 2.0, 3.0))
+    modes_cpu, _ = timed(pf.modes)
     result = {
-        "evals_per_s": particles * contacts / lik_s,
-        "step_hz": 1.0 / step_s,
+        "evals_per_s": particles * contacts / lik_cpu,
+        "step_hz": 1.0 / step_cpu,
         "particles": particles,
         "contacts": contacts,
         "free_probes": len(obs.free),
         "behind_probes": len(obs.behind),
-        "likelihood_ms": 1e3 * lik_s,
-        "step_ms": 1e3 * step_s,
-        "modes_ms": 1e3 * modes_s,
+        "likelihood_ms": 1e3 * lik_cpu,
+        "step_ms": 1e3 * step_cpu,
+        "modes_ms": 1e3 * modes_cpu,
+        "wall_evals_per_s": particles * contacts / lik_wall,
+        "wall_step_hz": 1.0 / step_wall,
+        "timing": "median CPU time of one thread; wall_* include waiting for other processes",
     }
     if as_json:
         print_json(result)

@@ -48,6 +48,15 @@ def _draw(ax, est: Estimate, truth: np.ndarray | None, pts: np.ndarray, title: s
     ax.view_init(elev=60, azim=-90)
 
 
+def check_plot_path(path: Path) -> None:
+    """Fail before any work when the figure could not be written."""
+    suffix = path.suffix.lower()
+    if suffix not in (".png", ".gif", ".mp4"):
+        raise UserError(f"--plot {path}: use a .png, .gif or .mp4 file name")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise UserError("writing .mp4 needs ffmpeg on PATH (apt-get install ffmpeg); use .gif or .png instead")
+
+
 def plot_track(path: Path, obj: ObjectModel, estimates: list[Estimate], truths: list[np.ndarray | None],
                labels: list[str]) -> Path:
     """Write ``path``: .png shows the last step of each labelled phase; .gif/.mp4 animate every step."""
@@ -62,10 +71,7 @@ def plot_track(path: Path, obj: ObjectModel, estimates: list[Estimate], truths: 
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         return path
-    if suffix not in (".gif", ".mp4"):
-        raise UserError(f"--plot {path}: use a .png, .gif or .mp4 file name")
-    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        raise UserError("writing .mp4 needs ffmpeg on PATH (apt-get install ffmpeg); use .gif or .png instead")
+    check_plot_path(path)
     fig = Figure(figsize=(5, 5))
     ax = fig.add_subplot(projection="3d")
 

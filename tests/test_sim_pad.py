@@ -144,3 +144,11 @@ def test_sphere_press_is_peaked_and_conserves_force():
 
 def test_adc_code_is_floor_and_clipped():
     assert adc_code(np.array([0.0, 0.5, 1023.9 / 1024, 1.2, -0.1])).tolist() == [0, 512, 1023, 1023, 0]
+
+
+def test_readout_and_inverse_work_on_batches_of_frames():
+    rng = np.random.default_rng(1)
+    g = rng.uniform(0, 2e-4, (5, 16, 16))
+    v = sense_voltages(g)
+    assert np.allclose(v[3], sense_voltages(g[3]))
+    assert np.allclose(conductance_from_voltages(v), g, rtol=1e-10, atol=1e-18)

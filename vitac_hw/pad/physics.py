@@ -33,13 +33,13 @@ ADC_NOISE_LSB = {"fast": 2.0, "precise": 1.0}  # fast mode (1 MHz ADC clock) has
 def sense_voltages(conductance: np.ndarray, r_ref: float = R_REF_OHM) -> np.ndarray:
     """Normalized sensed voltage v = V/Vcc for every (driven row, sense column) of the readout."""
     g = np.asarray(conductance, float)
-    return g / (g.sum(axis=0, keepdims=True) + 1.0 / r_ref)
+    return g / (g.sum(axis=-2, keepdims=True) + 1.0 / r_ref)
 
 
 def conductance_from_voltages(v: np.ndarray, r_ref: float = R_REF_OHM) -> np.ndarray:
     """Exact inverse of :func:`sense_voltages` from one full frame (removes the cross-talk)."""
     v = np.asarray(v, float)
-    denom = r_ref * (1.0 - v.sum(axis=0, keepdims=True))
+    denom = r_ref * (1.0 - v.sum(axis=-2, keepdims=True))
     return v / np.maximum(denom, 1e-12 * r_ref)
 
 

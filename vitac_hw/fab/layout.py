@@ -122,7 +122,7 @@ def adhesive_polygon(d: PadDesign) -> Polygon:
 def section_boundaries(d: PadDesign) -> list[tuple[str, float]]:
     """Where a split pad's lines are cut between sections: ("v", v) for a cols split, ("u", u) for rows."""
     out = []
-    for _, (rows, cols) in enumerate(d.sections()[1:]):
+    for rows, cols in d.sections()[1:]:
         if d.readout.split == "cols":
             out.append(("v", float(col_positions(d)[cols[0]] - d.pitch_mm / 2)))
         else:

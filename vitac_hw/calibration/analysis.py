@@ -3,8 +3,10 @@
 This is the "fit" step of the session, kept apart from the capture so that it can be
 rerun on a journal without touching the bench, and so tests can reach it directly.
 
+- Gauge zero: the median gauge reading over every no-load capture is subtracted.
 - Drift: each press carries its own no-load baseline; its offset from the reference
-  baseline is the readout drift at that time.
+  baseline is the readout drift at that time, and the lines a press leaves unloaded
+  follow the drift while it lasts.
 - ADC offset: from the unpressed units on loaded lines (normalize.estimate_adc_shift).
 - Units: joint segmented fit of the loading branches, hysteresis from the unloading one.
 - Gains: each unit's response under the block tip (uniform pressure, so a known force
@@ -16,7 +18,7 @@ rerun on a journal without touching the bench, and so tests can reach it directl
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -94,6 +96,9 @@ def block_response_ratio(points: list[Point], rows: int, cols: int, config: Sess
 
 def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) -> Analysis:
     """Fit everything from the captured points; ``truth`` (a sim rig's PadParams) adds the error figures."""
+    # host-side tare: the gauge's reading with nothing on it, averaged over every no-load capture
+    tare = float(np.median([p.force_n for p in points if p.level == -1]))
+    points = [replace(p, force_n=p.force_n - tare) for p in points]
     presses = _by_press(points)
     ref = presses[0][0]
     rows, cols = ref.counts.shape
@@ -106,9 +111,16 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
     t_base = np.array([base_of[k].t_s for k in sorted(base_of)])
     d_base = np.array([drift_of[k] for k in sorted(base_of)])
 
-    def drift_at(t: float) -> float:
-        """Readout drift between two no-load baselines, interpolated in time."""
-        return float(np.interp(t, t_base, d_base))
+    def drift_at(p: Point) -> float:
+        """Readout drift when ``p`` was captured, from the sense lines its tips leave unloaded.
+
+        The readout's drift wanders within a press; units on untouched lines carry it and
+        nothing else. Without such lines, interpolate between the no-load baselines.
+        """
+        free = alive & ~(tip_share(p.tips, rows, cols, pitch) > 0).any(axis=0)[None, :] if p.tips else alive
+        if free.sum() >= 16:
+            return drift_of[p.press] + float(np.median((p.counts - base_of[p.press].counts)[free]))
+        return float(np.interp(p.t_s, t_base, d_base))
 
     # ADC offset from heavy single-unit presses
     pairs = []
@@ -116,12 +128,12 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
         for p in pts:
             if p.step == "units" and p.level >= 0 and p.force_n >= SHIFT_MIN_FORCE_N:
                 pressed = tip_share(p.tips, rows, cols, pitch) > 0
-                pairs.append((base_of[k].counts, p.counts, pressed, drift_of[k], drift_at(p.t_s)))
+                pairs.append((base_of[k].counts, p.counts, pressed, drift_of[k], drift_at(p)))
     shift = estimate_adc_shift(pairs)
 
     def delta(p: Point) -> np.ndarray:
         base = base_of[p.press].counts
-        return conductance_us(p.counts, shift + drift_at(p.t_s)) - conductance_us(base, shift + drift_of[p.press])
+        return conductance_us(p.counts, shift + drift_at(p)) - conductance_us(base, shift + drift_of[p.press])
 
     # unit fits: loading branch of every press, unloading branch for hysteresis
     n_load = len(config.unit_forces)
@@ -204,6 +216,7 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
     an.verify = _verify(presses, base_of, cal, config, dead)
     an.check = _check(presses, base_of, cal, fits)
     an.metrics = _metrics(an, presses, shift, drift_at, dead_rows, dead_cols, truth)
+    an.metrics["gauge_tare_n"] = tare
     cal.metrics = an.metrics
     return an
 
@@ -267,7 +280,7 @@ def _metrics(an: Analysis, presses, shift, drift_at, dead_rows, dead_cols, truth
         for pts in xt:
             r, c = (int(round(x)) for x in pts[0].tips[0][:2])
             alone, multi = pts[1], pts[2]
-            sa, sm = shift + drift_at(alone.t_s), shift + drift_at(multi.t_s)
+            sa, sm = shift + drift_at(alone), shift + drift_at(multi)
             g_alone = conductance_us(alone.counts, sa)[r, c]
             comp.append(abs(conductance_us(multi.counts, sm)[r, c] - g_alone))
             n_multi = naive_conductance_us(multi.counts, sm)[r, c]

@@ -35,12 +35,13 @@ def segmented_curve(x: np.ndarray, a: float, b1: float, b2: float, k: float, psi
 def curve_inverse(y: np.ndarray, a, b1, b2, k, psi, x_range: tuple[float, float] = (-12.0, 5.0)) -> np.ndarray:
     """Force (N) whose curve value is ``y``; parameters may be arrays broadcasting against ``y``.
 
-    Bisection in log force, vectorized over units and frames. The upper slope is floored
-    at a small positive value so the curve stays invertible; values beyond the search
-    range come back at its ends (6e-6 N, 148 N). Callers clip at the fitted range.
+    Bisection in log force, vectorized over units and frames. A negative upper slope is
+    floored at 0 (the softplus joint keeps the curve strictly increasing); values beyond the
+    search range come back at its ends (0 N for no response at all, 148 N). Callers clip
+    at the fitted range.
     """
     y = np.asarray(y, float)
-    b2 = np.maximum(b2, 1e-3)
+    b2 = np.maximum(b2, 0.0)
     lo = np.full(np.broadcast_shapes(y.shape, np.shape(a), np.shape(psi)), x_range[0])
     hi = np.full_like(lo, x_range[1])
     y = np.where(np.isfinite(y), y, -np.inf)
@@ -49,7 +50,7 @@ def curve_inverse(y: np.ndarray, a, b1, b2, k, psi, x_range: tuple[float, float]
         above = segmented_curve(mid, a, b1, b2, k, psi) > y
         hi = np.where(above, mid, hi)
         lo = np.where(above, lo, mid)
-    return np.exp(0.5 * (lo + hi))
+    return np.where(hi <= x_range[0] + 1e-6, 0.0, np.exp(0.5 * (lo + hi)))
 
 
 @dataclass

@@ -81,6 +81,13 @@ class SessionConfig:
         return hashlib.sha256(json.dumps(plan, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def staircase(points: int, top_n: float = 12.0) -> list[float]:
+    """Loading levels for a unit press: log-spaced up to 3 N, then even steps to ``top_n`` (the knee needs them)."""
+    n_log = max(points // 3, 2)
+    levels = np.r_[np.geomspace(0.1, 3.0, n_log), np.linspace(3.0, top_n, points - n_log + 1)[1:]]
+    return [round(float(f), 3) for f in levels]
+
+
 def is_sim(url: str) -> bool:
     return url.startswith("sim://")
 
@@ -122,6 +129,7 @@ class BoardLink:
                 raise UserError(f"{url} refused a command (error code {reply.code})")
         self._wrap = 0
         self._last_us: int | None = None
+        self._frame_bytes = P.frame_size(info.rows, info.cols)
 
     def next_frame(self) -> tuple[float, np.ndarray]:
         """(board time s, samples) of the newest frame; older buffered frames are skipped."""
@@ -129,7 +137,7 @@ class BoardLink:
         newest = None
         while newest is None:
             try:
-                chunk = self.port.read(max(1, self.port.in_waiting))
+                chunk = self.port.read(max(self._frame_bytes, self.port.in_waiting))
             except (serial.SerialException, OSError) as exc:
                 raise UserError(f"board {self.url} unplugged: {exc}. Rerun the same command to resume") from None
             for msg in self.decoder.feed(chunk):
@@ -209,8 +217,8 @@ class Point:
 
     def to_json(self) -> str:
         d = asdict(self)
-        d["counts"] = np.round(self.counts, 3).tolist()
-        d["counts_sd"] = np.round(self.counts_sd, 3).tolist()
+        d["counts"] = self.counts.tolist()
+        d["counts_sd"] = self.counts_sd.tolist()
         return json.dumps(d, separators=(",", ":"))
 
     @classmethod
@@ -237,7 +245,7 @@ class Journal:
         if self.header is None:
             self.header = {"type": "header", "version": JOURNAL_VERSION, "config": asdict(config),
                            "digest": config.digest(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-            self._write(json.dumps(self.header))
+            self._write(json.dumps(self.header), sync=True)
 
     def _load(self, config: SessionConfig) -> None:
         complete: set[int] = set()
@@ -268,16 +276,18 @@ class Journal:
             raise UserError(f"journal {self.path} has no header; rerun with --fresh")
         self.points = {k: v for k, v in pending.items() if k in complete}
 
-    def _write(self, line: str) -> None:
+    def _write(self, line: str, sync: bool = False) -> None:
+        """Flushed at once (a killed process loses nothing); synced to the disk at each completed press."""
         self._fh.write(line + "\n")
         self._fh.flush()
-        os.fsync(self._fh.fileno())
+        if sync:
+            os.fsync(self._fh.fileno())
 
     def add(self, point: Point) -> None:
         self._write('{"type":"point",' + point.to_json()[1:])
 
     def done(self, press: int, points: list[Point]) -> None:
-        self._write(json.dumps({"type": "done", "press": press}))
+        self._write(json.dumps({"type": "done", "press": press}), sync=True)
         self.points[press] = points
 
     def close(self) -> None:
@@ -356,8 +366,6 @@ class Session:
             self.link, self.gauge = link, gauge
             self.rows, self.cols = link.info.rows, link.info.cols
             self._total = self.total_presses(self.rows, self.cols)
-            if not self.operator.interactive:
-                gauge.zero()
             self._program()
         finally:
             if gauge is not None:
@@ -433,7 +441,8 @@ class Session:
         self.points.extend(fresh)
 
     def _check_replay(self, kept: list[Point], fresh: list[Point], tag: str) -> None:
-        if len(kept) != len(fresh) or any(abs(a.force_n - b.force_n) > 1e-6 + 1e-6 * abs(a.force_n)
+        """A replayed press must read what the journal holds, or the journal is from another pad."""
+        if len(kept) != len(fresh) or any(a.force_n != b.force_n or not np.array_equal(a.counts, b.counts)
                                           for a, b in zip(kept, fresh, strict=False)):
             raise UserError(f"journal does not match this simulated rig at {tag} (another seed or pad?); "
                             "rerun with the original --port or with --fresh")
@@ -508,8 +517,9 @@ class Session:
             fs.append(f)
             ts.append(t)
         stack = np.stack(frames)
+        # rounded here, as the journal stores them, so a resumed run sees exactly what an uninterrupted one does
         return Point(press, step, tag, level, target, float(np.mean(fs)), float(np.std(fs)), float(np.mean(ts)),
-                     stack.mean(axis=0), stack.std(axis=0), rejected, tips_json)
+                     np.round(stack.mean(axis=0), 3), np.round(stack.std(axis=0), 3), rejected, tips_json)
 
     def _steady(self, forces: np.ndarray, target: float) -> bool:
         tol = max(SETTLE_FORCE_N, SETTLE_FORCE_REL * max(target, 0.0))

@@ -34,6 +34,8 @@ def calibrate(
     fresh: bool = typer.Option(False, "--fresh", help="Discard the journal and start over."),
     units: int = typer.Option(10, "--units", min=1, max=64, help="Units to characterize, spread over the pad."),
     presses: int = typer.Option(3, "--presses", min=1, max=10, help="Loading presses per characterized unit."),
+    points: int = typer.Option(None, "--points", min=8, max=64, help="Force levels per unit press, 0.1-12 N "
+                               "[default: 28]."),
     loads: str = typer.Option("1,3,5,11", "--loads", help="Block-consistency loads (N), comma-separated."),
     check_load: float = typer.Option(None, "--check-load", help="Load of the verification pass [default: heaviest]."),
     crosstalk: bool = typer.Option(None, "--crosstalk/--no-crosstalk", help="Multi-contact cross-talk check (needs a "
@@ -52,7 +54,7 @@ def calibrate(
     """
     from vitac_hw.calibration.analysis import analyze
     from vitac_hw.calibration.record import PADS_DIR, validate_pad_name
-    from vitac_hw.calibration.session import Session, SessionConfig, is_sim
+    from vitac_hw.calibration.session import Session, SessionConfig, is_sim, staircase
 
     try:
         validate_pad_name(pad)
@@ -66,6 +68,8 @@ def calibrate(
     sim = is_sim(port)
     config = SessionConfig(pad=pad, port=port, gauge=gauge, units=units, presses=presses, loads=block_loads,
                            check_load=check_load or max(block_loads), crosstalk=sim if crosstalk is None else crosstalk)
+    if points:
+        config.unit_forces = staircase(points)
     out = out or PADS_DIR / pad
     workdir = workdir or out / "session"
     t0 = time.monotonic()

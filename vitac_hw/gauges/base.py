@@ -60,12 +60,17 @@ class Gauge:
         try:
             self.port.reset_input_buffer()
             self.port.write(command.encode("ascii") + b"\r")
-            raw = self.port.read_until(self.terminator)
+            raw = bytearray()
+            while not raw.endswith(self.terminator):   # whole chunks, not pyserial's byte-by-byte read_until
+                chunk = self.port.read(max(1, self.port.in_waiting))
+                if not chunk:
+                    break
+                raw += chunk
         except (serial.SerialException, OSError) as exc:
             raise GaugeError(f"gauge {self.url} unplugged or unreadable: {exc}") from None
         if not raw.endswith(self.terminator):
             raise GaugeError(f"gauge {self.url} did not answer {command!r} (check cable, baud rate and mode)")
-        return raw.decode("ascii", errors="replace")
+        return bytes(raw).decode("ascii", errors="replace")
 
     def _send(self, command: str) -> None:
         try:

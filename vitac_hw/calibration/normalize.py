@@ -29,13 +29,9 @@ def voltages(counts: np.ndarray, shift_lsb: float = 0.0) -> np.ndarray:
 
 
 def conductance_us(counts: np.ndarray, shift_lsb: float = 0.0, r_ref: float = R_REF_OHM) -> np.ndarray:
-    """Unit conductances (uS) from full frames (..., rows, cols), cross-talk removed.
-
-    The exact inverse sums each sense line over its first axis, so a batch is turned
-    driven-line axis first and back.
-    """
+    """Unit conductances (uS) from full frames (..., rows, cols), cross-talk removed."""
     v = np.clip(voltages(counts, shift_lsb), 0.0, None)
-    return np.moveaxis(conductance_from_voltages(np.moveaxis(v, -2, 0), r_ref), 0, -2) * MICRO
+    return conductance_from_voltages(v, r_ref) * MICRO
 
 
 def naive_conductance_us(counts: np.ndarray, shift_lsb: float = 0.0, r_ref: float = R_REF_OHM) -> np.ndarray:

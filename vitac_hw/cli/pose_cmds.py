@@ -54,6 +54,9 @@ def pose(
                                     "unit a contact."),
     prior_trans_mm: float = typer.Option(SequenceSpec.prior_trans_mm, help="Prior spread of the grasp position."),
     prior_rot_deg: float = typer.Option(SequenceSpec.prior_rot_deg, help="Prior spread of the grasp rotation."),
+    grasp_shift_mm: tuple[float, float] = typer.Option((0.0, 0.0), help="Simulated grasps: move the planned grasp "
+                                                       "across and along the fingers, mm (hexkey: -25 0 leaves "
+                                                       "only the long arm on the pads)."),
     out: Path = typer.Option(None, "--out", "-o", help="Write per-step poses (and errors) as CSV."),
     plot: Path = typer.Option(None, "--plot", help="Figure of the first run: .png (one panel per phase), "
                               ".gif or .mp4 (every step)."),
@@ -75,7 +78,7 @@ def pose(
                              as_json)
             return
         spec = SequenceSpec(seed=seed, threshold_counts=threshold, prior_trans_mm=prior_trans_mm,
-                            prior_rot_deg=prior_rot_deg)
+                            prior_rot_deg=prior_rot_deg, grasp_shift_mm=tuple(grasp_shift_mm))
         with Progress(TextColumn("simulated grasps"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                       console=console, transient=True) as bar:
             task = bar.add_task("", total=sequences)

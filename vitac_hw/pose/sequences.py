@@ -48,6 +48,7 @@ class SequenceSpec:
     prior_trans_mm: float = 3.0       # how far the real grasp lands from the planned one (1 sigma) ...
     prior_rot_deg: float = 6.0        # ... and how far it turns in the pad plane
     threshold_counts: float = 8.0     # baseline-subtracted counts above which a unit is a contact
+    grasp_shift_mm: tuple[float, float] = (0.0, 0.0)   # move the planned grasp across / along the fingers
     dead_lines: bool | None = None    # None: the pad seed decides
 
 
@@ -80,8 +81,10 @@ def simulate(obj: ObjectModel, spec: SequenceSpec, gripper: GripperModel | None 
 
     grasp_to_ee = np.eye(4)
     grasp_to_ee[:3, 3] = grasp_pivot(grip, np.eye(4), 0.0)
-    planned = grasp_to_ee @ obj.grasp
-    actual = _in_plane_offset(rng, spec) @ obj.grasp
+    shift = np.eye(4)
+    shift[[0, 2], 3] = spec.grasp_shift_mm
+    planned = grasp_to_ee @ shift @ obj.grasp
+    actual = _in_plane_offset(rng, spec) @ shift @ obj.grasp
     half, centre_y = _thickness(actual, obj)
     actual[1, 3] -= centre_y                                  # centred between the fingers when closed
 

@@ -45,7 +45,7 @@ def _draw(ax, est: Estimate, truth: np.ndarray | None, pts: np.ndarray, title: s
     ax.set_xlim(mid[0] - half, mid[0] + half)
     ax.set_ylim(mid[1] - half, mid[1] + half)
     ax.set_zlim(mid[2] - half, mid[2] + half)
-    ax.view_init(elev=60, azim=-90)
+    ax.view_init(elev=70, azim=-90)
 
 
 def check_plot_path(path: Path) -> None:

@@ -15,15 +15,17 @@ from typer.testing import CliRunner
 from vitac_hw.cli.app import app
 from vitac_hw.pad.design import DESIGN_DIR
 
-FAKE_BOM = '''"Refs","Value","Footprint","Qty","DNP"
-"A1","Arduino_Nano","vitac:Arduino_Nano_Socket","1",""
-"J1","ROWS","vitac:Hirose_FH12-16S-0.5SH","1",""
-"J2","COLS","vitac:Hirose_FH12-16S-0.5SH","1",""
-"R1","10k","vitac:R_0603_1608Metric","1",""
-"U1,U2","74HC595","vitac:SOIC-16_3.9x9.9mm_P1.27mm","2",""
-"U3","CD74HC4067","vitac:SSOP-24_5.3x8.2mm_P0.65mm","1",""
-"X9","mystery","vitac:Odd_Part","1",""
+FAKE_BOM = '''References,Qty,Manufacturer,MPN,Value,Footprint,Unit cost USD,Line cost USD
+A1,2,Sullins,PPTC151LFBN-RC,Arduino_Nano,Arduino_Nano_Socket,0.95,1.90
+"J1,J2",2,Hirose,FH12-16S-0.5SH(55),"COLS,ROWS",Hirose_FH12-16S-0.5SH,1.45,2.90
+R1,1,Yageo,RC0603FR-0710KL,10k,R_0603_1608Metric,0.10,0.10
+C1-C3,3,Samsung,CL10B104KB8NNNC,100n,C_0603_1608Metric,0.10,0.30
+"U1,U2",2,Texas Instruments,SN74HC595DR,74HC595,SOIC-16_3.9x9.9mm_P1.27mm,0.55,1.10
+U3,1,Texas Instruments,CD74HC4067SM96,CD74HC4067,SSOP-24_5.3x8.2mm_P0.65mm,1.05,1.05
+X9,1,,,mystery,Odd_Part,,
+TOTAL (one board without the Arduino Nano),,,,,,,7.35
 '''
+PARTS_USD = 1.90 + 2.90 + 0.10 + 0.30 + 1.10 + 1.05   # line costs of the priced lines above
 FAKE_POS = '''Ref,Val,Package,PosX,PosY,Rot,Side
 "A1","Arduino_Nano","Arduino_Nano_Socket",102.38,-104.6,0,top
 "R1","10k","R_0603_1608Metric",134.0,-143.25,0,top
@@ -91,8 +93,9 @@ def test_board_page_fills_from_a_kicad_bom(tmp_path):
     assert s["board_bom"] == "kicad" and s["board_cost_usd"] > 0 and s["totals_include_boards"]
     board = json.loads((Path(s["index"]).parent / "bom.json").read_text())["board"]
     assert board["unpriced_refs"] == ["X9"]
+    assert s["board_cost_usd"] == pytest.approx(PARTS_USD + board["pcb_usd"], abs=0.006)
     text = (Path(s["index"]).parent / "board.md").read_text()
-    order = [text.index(f"| {ref} |") for ref in ("R1", "U3", "U1 U2", "J1", "A1")]
+    order = [text.index(f"| {ref} |") for ref in ("R1", "C1 C2 C3", "U3", "U1 U2", "J1 J2", "A1")]
     assert order == sorted(order), "solder order: passives, fine-pitch ICs, ICs, connectors, tall headers"
     assert "(134.0, -143.2)" in text or "(134.0, -143.3)" in text   # placement from the position file
     assert (Path(s["index"]).parent / "board" / "placement.png").is_file()

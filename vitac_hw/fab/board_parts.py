@@ -1,38 +1,42 @@
-"""The reading board's parts and placement, from the KiCad project, for the BOM and the assembly guide.
+"""The reading board's parts, costs and placement, for the BOM and the assembly guide.
 
-Sources, in order: a BOM / position CSV already exported under the KiCad folder (``*bom*.csv``,
-``*pos*.csv``), else an export by ``kicad-cli`` from the project's ``.kicad_sch`` / ``.kicad_pcb``. When
-neither exists yet, the guide prints a placeholder and fills itself the next time it is built.
+The schematic is the source of part costs: ``vitac_hw.board.bom`` exports its BOM (MPN and UnitCost per
+symbol) through kicad-cli. Sources, in order:
+
+1. a BOM / position CSV already exported into the KiCad folder (``*bom*.csv`` as written by
+   ``vitac-hw board export``, or kicad-cli's default columns; ``*pos*.csv``);
+2. the KiCad project itself, exported now with kicad-cli into the guide's ``board/`` folder.
+
+When neither exists yet, the guide prints a placeholder and fills itself the next time it is built.
 """
 
 from __future__ import annotations
 
 import csv
 import re
-import shutil
-import subprocess
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from vitac_hw.board import bom as board_bom
+from vitac_hw.board import kicad
+from vitac_hw.errors import UserError
 from vitac_hw.pad.design import REPO_ROOT
 
-KICAD_DIR = REPO_ROOT / "kicad"
-PRICE_FILE = REPO_ROOT / "fabrication" / "bom" / "board-parts.toml"
-KICAD_CLI_TIMEOUT_S = 120
+KICAD_DIR = kicad.KICAD_DIR
+EXTRAS_FILE = REPO_ROOT / "fabrication" / "bom" / "board-extras.toml"
 
 
 @dataclass(frozen=True)
 class BoardPart:
-    """One BOM line: identical parts grouped by value and footprint."""
+    """One BOM line: identical parts grouped together."""
 
     refs: tuple[str, ...]
     value: str
     footprint: str
     qty: int
-    dnp: bool = False
-    price: float | None = None      # per part, USD; None when no price rule matches
-    note: str = ""
+    price: float | None = None      # per unit, USD; None when the BOM has no cost for it
+    mpn: str = ""
 
 
 @dataclass(frozen=True)
@@ -48,84 +52,51 @@ class Placement:
 
 @dataclass(frozen=True)
 class BoardSources:
-    """Where the board BOM and placement came from; ``None`` means not available yet (and why)."""
+    """The board's parts (None while unavailable), the position file, and a note on where they came from."""
 
-    bom: Path | None
+    parts: list[BoardPart] | None
     pos: Path | None
     note: str
+    bom_file: Path | None = None
 
 
-def _first(root: Path, patterns: tuple[str, ...], skip: Path | None) -> Path | None:
-    for pattern in patterns:
-        for p in sorted(root.rglob(pattern)):
-            if p.is_file() and not (skip and skip in p.parents):
-                return p
-    return None
+def expand_refs(text: str) -> tuple[str, ...]:
+    """'C1-C3,J1 J2' -> ('C1', 'C2', 'C3', 'J1', 'J2'): KiCad groups references into ranges."""
+    out: list[str] = []
+    for token in re.split(r"[,\s]+", text.strip()):
+        m = re.fullmatch(r"([A-Za-z_]+)(\d+)-(?:[A-Za-z_]+)?(\d+)", token)
+        if m:
+            out += [f"{m.group(1)}{i}" for i in range(int(m.group(2)), int(m.group(3)) + 1)]
+        elif token:
+            out.append(token)
+    return tuple(out)
 
 
-def _kicad_cli(args: list[str]) -> str | None:
-    """Run kicad-cli; return an error message, or None on success."""
-    try:
-        res = subprocess.run(["kicad-cli", *args], capture_output=True, text=True, timeout=KICAD_CLI_TIMEOUT_S)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"kicad-cli failed: {exc}"
-    if res.returncode != 0:
-        return f"kicad-cli {args[0]} {args[1]} failed: {(res.stderr or res.stdout).strip().splitlines()[-1:]}"
-    return None
-
-
-def locate_board_files(kicad_dir: Path, work_dir: Path) -> BoardSources:
-    """Find or export the board BOM and position files; exports go to ``work_dir``."""
-    if not kicad_dir.is_dir():
-        return BoardSources(None, None, f"no KiCad folder at {kicad_dir}")
-    bom = _first(kicad_dir, ("*bom*.csv", "*BOM*.csv"), work_dir)
-    pos = _first(kicad_dir, ("*pos*.csv", "*-pos.csv"), work_dir)
-    notes = []
-    if bom is None or pos is None:
-        sch = _first(kicad_dir, ("*.kicad_sch",), work_dir)
-        pcb = _first(kicad_dir, ("*.kicad_pcb",), work_dir)
-        if shutil.which("kicad-cli") is None:
-            notes.append("kicad-cli not installed (scripts/setup.sh installs KiCad 9)")
-        else:
-            work_dir.mkdir(parents=True, exist_ok=True)
-            if bom is None and sch is not None:
-                out = work_dir / "board-bom.csv"
-                err = _kicad_cli(["sch", "export", "bom", "--group-by", "Value,Footprint", "--ref-range-delimiter",
-                                  "", "-o", str(out), str(sch)])
-                bom = out if err is None else None
-                notes.append(err or f"BOM exported by kicad-cli from {sch.name}")
-            if pos is None and pcb is not None:
-                out = work_dir / "board-pos.csv"
-                err = _kicad_cli(["pcb", "export", "pos", "--format", "csv", "--units", "mm", "--side", "both",
-                                  "-o", str(out), str(pcb)])
-                pos = out if err is None else None
-                notes.append(err or f"placement exported by kicad-cli from {pcb.name}")
-        if sch is None and bom is None:
-            notes.append(f"no schematic or BOM under {kicad_dir} yet")
-    return BoardSources(bom, pos, "; ".join(notes) or "exported files found in the KiCad folder")
+def _first(root: Path, pattern: str, skip: Path) -> Path | None:
+    return next((p for p in sorted(root.rglob(pattern)) if p.is_file() and skip not in p.parents), None)
 
 
 def _column(row: dict, *names: str) -> str:
-    for n in names:
-        if n in row and row[n] is not None:
-            return row[n].strip()
-    return ""
+    return next((row[n].strip() for n in names if row.get(n) is not None), "")
 
 
-def read_kicad_bom(path: Path) -> list[BoardPart]:
-    """Parse a kicad-cli BOM CSV (columns Refs, Value, Footprint, Qty, DNP; common aliases accepted)."""
+def read_bom_csv(path: Path) -> list[BoardPart]:
+    """A board BOM CSV: ``vitac-hw board export`` columns (References, Qty, MPN, Unit cost USD ...) or kicad-cli's
+    defaults (Refs, Value, Footprint, Qty). Rows without a quantity (the TOTAL line) are skipped."""
     parts = []
     with path.open(newline="", encoding="utf-8-sig") as f:
         for row in csv.DictReader(f):
-            refs = tuple(r for r in re.split(r"[,\s]+", _column(row, "Refs", "Reference", "References",
-                                                                  "Designator", "Ref")) if r)
-            if not refs:
+            refs = expand_refs(_column(row, "References", "Refs", "Reference", "Designator"))
+            qty = _column(row, "Qty", "Quantity")
+            if not refs or not qty.isdigit():
                 continue
-            qty_text = _column(row, "Qty", "Quantity", "${QUANTITY}")
-            qty = int(qty_text) if qty_text.isdigit() else len(refs)
-            dnp = _column(row, "DNP", "${DNP}").upper() in {"DNP", "YES", "TRUE", "1", "X"}
-            parts.append(BoardPart(refs, _column(row, "Value", "Val"), _column(row, "Footprint", "Package"), qty,
-                                   dnp))
+            cost = _column(row, "Unit cost USD", "UnitCost")
+            try:
+                price = float(cost) if cost else None
+            except ValueError:
+                price = None
+            parts.append(BoardPart(refs, _column(row, "Value", "Val"), _column(row, "Footprint", "Package"),
+                                   int(qty), price, _column(row, "MPN")))
     return parts
 
 
@@ -142,26 +113,47 @@ def read_kicad_pos(path: Path) -> list[Placement]:
     return out
 
 
-def price_parts(parts: list[BoardPart], price_file: Path = PRICE_FILE) -> tuple[list[BoardPart], dict]:
-    """Attach a unit price to each part from the price rules; returns the parts and the price file's extras."""
-    rules = tomllib.loads(price_file.read_text(encoding="utf-8"))
-    priced = []
-    for p in parts:
-        key = f"{p.value} {p.footprint}"
-        rule = next((r for r in rules.get("part", []) if re.search(r["match"], key, re.IGNORECASE)), None)
-        priced.append(BoardPart(p.refs, p.value, p.footprint, p.qty, p.dnp,
-                                None if rule is None else float(rule["price"]), "" if rule is None else
-                                rule.get("note", "")))
-    return priced, {"pcb_price": float(rules.get("pcb_price", 0.0)), "extra": rules.get("extra", {})}
+def locate_board(kicad_dir: Path, work_dir: Path) -> BoardSources:
+    """Find the board's parts and placement; kicad-cli exports go to ``work_dir``."""
+    if not kicad_dir.is_dir():
+        return BoardSources(None, None, f"no KiCad folder at {kicad_dir}")
+    bom_csv = _first(kicad_dir, "*bom*.csv", work_dir)
+    pos = _first(kicad_dir, "*pos*.csv", work_dir)
+    if bom_csv is not None and pos is not None:
+        return BoardSources(read_bom_csv(bom_csv), pos, f"exported files in {kicad_dir}", bom_csv)
+    try:
+        project = kicad.find_project(kicad_dir)
+    except UserError as exc:
+        if bom_csv is not None:
+            return BoardSources(read_bom_csv(bom_csv), None, f"{bom_csv.name}; no position file", bom_csv)
+        return BoardSources(None, None, str(exc))
+    work_dir.mkdir(parents=True, exist_ok=True)
+    notes = []
+    try:
+        if bom_csv is None:
+            lines = board_bom.build_bom(project)
+            bom_csv = board_bom.write_bom_csv(lines, work_dir / f"{project.name}-bom.csv")
+            notes.append(f"BOM exported from {project.sch.name}")
+        if pos is None:
+            out = work_dir / f"{project.name}-pos.csv"
+            kicad.run("pcb", "export", "pos", "--format", "csv", "--units", "mm", "--side", "both", "-o", str(out),
+                      str(project.pcb))
+            pos = out if out.is_file() else None
+            notes.append(f"placement exported from {project.pcb.name}" if pos else "placement export failed")
+    except UserError as exc:
+        return BoardSources(None, None, str(exc))
+    return BoardSources(read_bom_csv(bom_csv), pos, "; ".join(notes), bom_csv)
+
+
+def board_extras(path: Path = EXTRAS_FILE) -> dict:
+    """Costs outside the schematic BOM: the bare PCB, and the Nano (not in the paper's ~$20)."""
+    return tomllib.loads(path.read_text(encoding="utf-8"))
 
 
 def board_cost(parts: list[BoardPart], pcb_price: float) -> tuple[float, list[str]]:
     """Cost of one board's parts plus its bare PCB, and the references that have no price."""
-    total = pcb_price
-    unpriced = []
+    total, unpriced = pcb_price, []
     for p in parts:
-        if p.dnp:
-            continue
         if p.price is None:
             unpriced += list(p.refs)
         else:
@@ -188,12 +180,10 @@ def solder_order(parts: list[BoardPart]) -> list[tuple[int, BoardPart, str]]:
     why = dict(_ORDER)
 
     def key(part: BoardPart) -> tuple:
-        pre = _prefix(part.refs[0])
         m = _PITCH.search(part.footprint)
-        pitch = float(m.group(1)) if m else 99.0
-        return (rank.get(pre, len(_ORDER) - 1.5), pitch, part.refs[0])
+        return (rank.get(_prefix(part.refs[0]), len(_ORDER) - 1.5), float(m.group(1)) if m else 99.0, part.refs[0])
 
-    ordered = sorted((p for p in parts if not p.dnp), key=key)
+    ordered = sorted(parts, key=key)
     return [(i + 1, p, why.get(_prefix(p.refs[0]), "remaining parts")) for i, p in enumerate(ordered)]
 
 

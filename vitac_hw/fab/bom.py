@@ -87,15 +87,16 @@ def build_bom(d: PadDesign, finger_mass_g: float, board: dict | None, materials:
 
 def board_summary(kicad_dir: Path, work_dir: Path) -> tuple[dict | None, board_parts.BoardSources]:
     """Priced board BOM as a dict for the BOM document, or None while the KiCad BOM does not exist."""
-    src = board_parts.locate_board_files(kicad_dir, work_dir)
-    if src.bom is None:
+    src = board_parts.locate_board(kicad_dir, work_dir)
+    if src.parts is None:
         return None, src
-    parts, extra = board_parts.price_parts(board_parts.read_kicad_bom(src.bom))
-    cost, unpriced = board_parts.board_cost(parts, extra["pcb_price"])
-    return {"source": str(src.bom), "cost_usd": cost, "pcb_usd": extra["pcb_price"], "unpriced_refs": unpriced,
+    extras = board_parts.board_extras()
+    pcb = float(extras.get("pcb_price", 0.0))
+    cost, unpriced = board_parts.board_cost(src.parts, pcb)
+    return {"source": str(src.bom_file), "cost_usd": cost, "pcb_usd": pcb, "unpriced_refs": unpriced,
             "parts": [{"refs": list(p.refs), "value": p.value, "footprint": p.footprint, "qty": p.qty,
-                       "unit_usd": p.price, "dnp": p.dnp, "note": p.note} for p in parts],
-            "not_included": extra.get("extra", {})}, src
+                       "unit_usd": p.price, "mpn": p.mpn} for p in src.parts],
+            "not_included": extras.get("extra", {})}, src
 
 
 def write_bom(doc: dict, out_dir: Path) -> list[Path]:
@@ -110,5 +111,6 @@ def write_bom(doc: dict, out_dir: Path) -> list[Path]:
                         line["supplier"]])
         for p in (doc["board"] or {}).get("parts", []):
             cost = None if p["unit_usd"] is None else round(p["unit_usd"] * p["qty"], 2)
-            w.writerow(["board", " ".join(p["refs"]), f"{p['value']} ({p['footprint']})", p["qty"], "pcs", cost, ""])
+            w.writerow(["board", " ".join(p["refs"]), f"{p['value']} {p['mpn']} ({p['footprint']})", p["qty"], "pcs",
+                        cost, ""])
     return [js, cs]

@@ -83,8 +83,8 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
     placements = board_parts.read_kicad_pos(src.pos) if src.pos else []
     if board is not None and not placements:
         res.warnings.append("board placement pending: no position file with placed parts yet")
-    if src.bom and src.bom.parent == out_dir / "board":
-        res.files.append(src.bom)
+    if src.bom_file and src.bom_file.parent == out_dir / "board":
+        res.files.append(src.bom_file)
     if placements:
         png = out_dir / "board" / "placement.png"
         png.parent.mkdir(exist_ok=True)
@@ -310,14 +310,15 @@ def board_page(d: PadDesign, board: dict | None, src: board_parts.BoardSources,
                 "itself from the KiCad BOM and position file (`kicad/`, exported with kicad-cli) the next time "
                 "`vitac-hw fab guide` runs.\n</div>\n")
     else:
-        parts = [board_parts.BoardPart(tuple(p["refs"]), p["value"], p["footprint"], p["qty"], p["dnp"],
-                                       p["unit_usd"], p["note"]) for p in board["parts"]]
+        parts = [board_parts.BoardPart(tuple(p["refs"]), p["value"], p["footprint"], p["qty"], p["unit_usd"],
+                                       p["mpn"]) for p in board["parts"]]
         pos = {p.ref: p for p in placements}
         rows = []
         for step, part, why in board_parts.solder_order(parts):
             where = "; ".join(f"{ref} ({pos[ref].x_mm:.1f}, {pos[ref].y_mm:.1f}) {pos[ref].rot_deg:g} deg "
                               f"{pos[ref].side}" for ref in part.refs if ref in pos) or "see PCB"
-            rows.append([step, " ".join(part.refs), part.value, part.footprint.split(":")[-1], part.qty, where, why])
+            rows.append([step, " ".join(part.refs), part.value, part.mpn, part.footprint.split(":")[-1], part.qty,
+                         where, why])
         unpriced = ", ".join(board["unpriced_refs"]) or "none"
         extra = board.get("not_included") or {}
         body = (f"Source: `{Path(board['source']).name}` ({src.note}). Parts and PCB: **${board['cost_usd']:.2f}** "
@@ -325,7 +326,8 @@ def board_page(d: PadDesign, board: dict | None, src: board_parts.BoardSources,
                 + (f"; not included: {extra.get('item')} (~${float(extra.get('price', 0)):.2f})" if extra else "")
                 + ".\n\n## Solder order\n\nLowest and finest parts first; positions from the KiCad position file "
                 "(mm, KiCad coordinates).\n\n"
-                + _table(["step", "refs", "value", "footprint", "qty", "where (x, y) rotation side", "why"], rows))
+                + _table(["step", "refs", "value", "MPN", "footprint", "qty", "where (x, y) rotation side", "why"],
+                         rows))
         if placements:
             body += "\n![Placement](board/placement.png)\n"
     nr, nc = d.sections()[0][0], d.sections()[0][1]

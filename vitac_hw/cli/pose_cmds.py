@@ -64,9 +64,9 @@ def pose(
 ) -> None:
     """Track an object's 6-DoF pose from touch alone with a particle filter.
 
-    Without --recording, runs seeded simulated grasps built from the pad physics (one finger,
-    both fingers, in-hand rotation, slip) and reports errors against the known truth: ADD,
-    ADD-S, rotation, rotation modulo the object's symmetry, and the error along its axis.
+    Without --recording: seeded simulated grasps from the pad physics, scored against the known truth.
+
+    Errors: ADD, ADD-S, rotation, rotation modulo the object's symmetry, and the error along its axis.
     """
     try:
         if plot is not None:

@@ -40,6 +40,13 @@ PLACEMENT = {
     "C3": (121.0, 135.5, 90), "C4": (110.0, 112.0, 0), "R1": (113.0, 133.0, 90), "R2": (128.0, 103.0, 0),
     "D1": (132.0, 103.0, 180),
 }
+# Where each reference designator goes on F.SilkS: (x, y, rotation); kept off pads and other silk.
+REF_SILK = {
+    "A1": (106.0, 101.6, 0), "U1": (130.5, 123.0, 90), "U2": (130.5, 110.5, 90), "U3": (127.0, 132.875, 90),
+    "J1": (142.6, 113.0, 90), "J2": (142.6, 135.0, 90), "C1": (124.0, 123.5, 90), "C2": (124.0, 111.0, 90),
+    "C3": (121.0, 133.3, 0), "C4": (110.0, 110.7, 0), "R1": (111.6, 133.0, 90), "R2": (128.0, 101.6, 0),
+    "D1": (132.0, 101.6, 0),
+}
 HOLES = [(121.8, 103.0), (121.8, 145.4), (142.5, 103.0), (142.5, 145.4)]
 
 
@@ -92,6 +99,13 @@ def place_footprints(board: pcbnew.BOARD) -> dict[str, pcbnew.FOOTPRINT]:
         board.Add(fp)
         fp.SetPosition(pt(x, y))
         fp.SetOrientationDegrees(rot)
+        ref = fp.Reference()
+        ref.SetLayer(pcbnew.F_SilkS)
+        ref.SetTextSize(pcbnew.VECTOR2I(mm(0.8), mm(0.8)))
+        ref.SetTextThickness(mm(0.12))
+        rx, ry, rrot = REF_SILK[part.ref]
+        ref.SetPosition(pt(rx, ry))
+        ref.SetTextAngle(pcbnew.EDA_ANGLE(rrot, pcbnew.DEGREES_T))
         placed[part.ref] = fp
     for k, (x, y) in enumerate(HOLES):
         fp = pcbnew.FootprintLoad(lib_path, "MountingHole_2.2mm_M2")
@@ -255,6 +269,7 @@ def set_rules(board: pcbnew.BOARD) -> None:
     bds.m_HoleToHoleMin = mm(FAB_RULES["min_hole_to_hole"])
     bds.m_CopperEdgeClearance = mm(FAB_RULES["min_copper_edge_clearance"])
     bds.m_HoleClearance = mm(FAB_RULES["min_hole_clearance"])
+    bds.SetAuxOrigin(pt(X0, Y0 + H))  # placement file origin: the board's lower-left corner
     bds.m_TentViasFront = True
     bds.m_TentViasBack = True
     netclass = bds.m_NetSettings.GetDefaultNetclass()

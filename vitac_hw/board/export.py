@@ -46,10 +46,12 @@ def export(out_dir: Path, project: kicad.Project | None = None,
     """Write the fab package into ``out_dir``; returns the file list, the BOM cost and the read-back checks."""
     project = project or kicad.find_project()
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    name = project.name
     gerber_dir = out_dir / "gerbers"
-    gerber_dir.mkdir(exist_ok=True)
+    try:
+        gerber_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create the output folder {out_dir}: {exc.strerror}") from exc
+    name = project.name
     pcb, sch = str(project.pcb), str(project.sch)
     steps: list[tuple[str, Callable[[], Path]]] = [
         ("gerbers", lambda: _checked(kicad.run("pcb", "export", "gerbers", "--layers", GERBER_LAYERS,

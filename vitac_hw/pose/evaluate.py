@@ -52,11 +52,14 @@ def summarize(results: list[SequenceResult], obj: ObjectModel) -> dict:
             step_s.append(e.step_s)
             if e.best is not None:
                 phase_err[s.phase].append(pose_errors(e.best, s.truth, obj, pts))
-        i_two = phases.index("two_fingers") + TWO_FINGER_UPDATES - 1
-        two.append(pose_errors(res.estimates[i_two].best, steps[i_two].truth, obj, pts))
-        i_one = len(phases) - phases[::-1].index("one_finger") - 1
-        cover.append(covered(res.estimates[i_one], steps[i_one].truth, obj, pts))
-        n_modes.append(len(res.estimates[i_one].modes))
+        if "two_fingers" in phases:
+            n_two = phases.count("two_fingers")
+            i_two = phases.index("two_fingers") + min(TWO_FINGER_UPDATES, n_two) - 1
+            two.append(pose_errors(res.estimates[i_two].best, steps[i_two].truth, obj, pts))
+        if "one_finger" in phases:
+            i_one = len(phases) - phases[::-1].index("one_finger") - 1
+            cover.append(covered(res.estimates[i_one], steps[i_one].truth, obj, pts))
+            n_modes.append(len(res.estimates[i_one].modes))
 
     def med(rows: list[dict], key: str) -> float:
         return float(np.median([r[key] for r in rows])) if rows else float("nan")
@@ -66,7 +69,8 @@ def summarize(results: list[SequenceResult], obj: ObjectModel) -> dict:
         "object": obj.name,
         "sequences": len(results),
         "two_fingers": {f"{k}_median": med(two, k) for k in keys} | {"updates": TWO_FINGER_UPDATES},
-        "one_finger": {"truth_covered_fraction": float(np.mean(cover)), "modes_median": float(np.median(n_modes)),
+        "one_finger": {"truth_covered_fraction": float(np.mean(cover)) if cover else float("nan"),
+                       "modes_median": float(np.median(n_modes)) if n_modes else float("nan"),
                        "cover_mm": COVER_MM, "cover_deg": COVER_DEG},
         "phases": {p: {f"{k}_median": med(rows, k) for k in keys} for p, rows in phase_err.items()},
         "speed": {"step_ms_median": 1e3 * float(np.median(step_s)), "step_hz": 1.0 / float(np.median(step_s))},

@@ -173,7 +173,11 @@ class ParticleFilter:
         self._jitter(self.config.rough_trans_mm, self.config.rough_rot_deg, pivot)
 
     def modes(self, max_modes: int = 8) -> list[Mode]:
-        """Clusters of the weighted particles, heaviest first (greedy: seed at the heaviest unassigned)."""
+        """Clusters of the weighted particles, heaviest first (greedy: seed at the heaviest unassigned).
+
+        Never empty: a posterior too spread for any cluster to reach ``mode_min_weight`` still
+        reports its heaviest one, whose small weight and large spread say how little is known.
+        """
         c = self.config
         centres = self.R @ self.centre + self.t
         free = np.ones(len(self.t), bool)
@@ -188,10 +192,10 @@ class ParticleFilter:
             cos = (np.einsum("nij,ij->n", self.R[cand], self.R[s]) - 1.0) / 2.0
             members = cand[near & (cos >= cos_lim)]
             free[members] = False
-            mode = self._mode_of(members, centres)
-            if mode.weight >= c.mode_min_weight:
-                found.append(mode)
-        return sorted(found, key=lambda m: -m.weight)[:max_modes]
+            found.append(self._mode_of(members, centres))
+        found.sort(key=lambda m: -m.weight)
+        # Light modes are noise, but a very spread posterior still reports its heaviest cluster.
+        return [m for k, m in enumerate(found[:max_modes]) if k == 0 or m.weight >= c.mode_min_weight]
 
     def _mode_of(self, members: np.ndarray, centres: np.ndarray) -> Mode:
         w = self.weights[members]

@@ -1,0 +1,539 @@
+/*
+ * vitac_board: the reading board around the real firmware, in simavr.
+ *
+ * Runs the firmware ELF on simavr's ATmega328P instruction by instruction and emulates the
+ * rest of the board at the pin level (pins come from firmware/include/pins.h, generated from
+ * kicad/pinmap.toml):
+ *   - two daisy-chained 74HC595: shift on the rising SRCLK edge, copy to the outputs on the
+ *     rising RCLK edge (simavr's own hc595 part latches on the falling edge, so it is not used);
+ *   - the CD74HC4067: select S0..S3, active-low inhibit E;
+ *   - the sense node: follows the selected unit's voltage, taking --settle-ns after each switch
+ *     (linear ramp, exact afterwards); no driven line or an inhibited mux gives 0 V;
+ *   - the ADC: the node is sampled at the real sample-and-hold instant (1.5 ADC clocks after the
+ *     conversion start, 13.5 for the first conversion after enabling), and the held value becomes
+ *     the ADC input when the conversion completes (13 ADC clocks, 25 for the first). simavr 1.6
+ *     computes ADCL from its input when the firmware reads it, so a firmware that switches
+ *     before the S/H or reads after the next conversion completed gets wrong data, as on the chip;
+ *   - the UART: transmitted bytes go to --tx; bytes from --rx are sent at their scheduled times.
+ *
+ * Voltage maps (--maps): float64 little-endian v = V/Vcc, shape (n, map_rows, map_cols), indexed
+ * [driven line][mux channel]. Map k is used for the k-th frame: the board advances to the next
+ * map whenever its state switches into (line 0 alone driven, channel 0, mux enabled), which a
+ * correct firmware does exactly once per frame. The ADC code of v is floor(v * 1024) clipped to
+ * 0..1023 (vitac_hw.pad.physics.adc_code); it reaches simavr as the whole millivolt value
+ * ceil(code * 5000 / 1023), which simavr's (mV * 1023) / 5000 maps back to exactly that code.
+ *
+ * A JSON summary goes to --summary: cycles, conversions, frame start cycles and fault counters.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "avr_adc.h"
+#include "avr_ioport.h"
+#include "avr_uart.h"
+#include "sim_avr.h"
+#include "sim_elf.h"
+#include "sim_io.h"
+#include "sim_time.h"
+
+#define PORTB 0
+#define PORTC 1
+#define PORTD 2
+/* pins.h uses the AVR register names; only the *_BIT and *_PORT_CHAR values are used here. */
+#include "pins.h"
+
+#define F_CPU 16000000u
+#define VCC_MV 5000u
+#define ADCSRA_ADDR 0x7A
+#define UBRR0L_ADDR 0xC4
+#define UCSR0A_ADDR 0xC0
+#define MAX_RX_EVENTS 4096
+
+typedef struct {
+    uint64_t cycle;
+    uint8_t *bytes;
+    size_t len;
+} rx_event_t;
+
+typedef struct {
+    avr_t *avr;
+    avr_adc_t *adc;
+    avr_irq_t *adc_in;
+    avr_irq_t *uart_in;
+
+    uint8_t level[3][8];      /* pin levels as driven by the AVR (ports B, C, D) */
+    uint16_t chain, latched;  /* 74HC595 shift stage and output latches */
+
+    /* sense node */
+    uint32_t key;             /* latched lines | channel << 16 | enabled << 20 */
+    double node_from, target;
+    uint64_t t_change;
+    uint64_t settle;          /* cycles */
+
+    /* maps */
+    double *maps;
+    size_t n_maps;
+    int map_rows, map_cols;
+    long map_index;           /* -1 before the first frame */
+    int frame_mark;           /* the next S/H at (0, 0) is a frame's first conversion */
+
+    /* conversion in flight */
+    uint64_t conv_start, conv_cycles;
+    int pending;
+    uint64_t pending_when;
+    uint16_t pending_mv;
+
+    /* UART */
+    FILE *tx, *tx_times;
+    uint64_t tx_bytes;
+    int xoff;
+    rx_event_t *rx;
+    size_t n_rx, rx_next, rx_pos;
+
+    /* statistics */
+    uint64_t conversions, sh_count, unsettled, multi_line, min_settle;
+    uint64_t *frame_starts;
+    size_t n_frame_starts, cap_frame_starts;
+} board_t;
+
+static board_t B;
+
+static int port_index(char c)
+{
+    return c == 'B' ? PORTB : c == 'C' ? PORTC : PORTD;
+}
+
+static double unit_voltage(uint32_t key)
+{
+    uint16_t lines = key & 0xFFFF;
+    int ch = (key >> 16) & 0xF;
+    int en = (key >> 20) & 1;
+    if (!en || !lines || ch >= B.map_cols || !B.n_maps)
+        return 0.0;
+    const double *m = B.maps + (size_t)((B.map_index < 0 ? 0 : B.map_index) % (long)B.n_maps) * B.map_rows * B.map_cols;
+    double v = 0.0;
+    int driven = 0;
+    for (int r = 0; r < 16; r++)
+        if (lines & (1u << r)) {
+            driven++;
+            if (r < B.map_rows)
+                v += m[r * B.map_cols + ch];
+        }
+    if (driven > 1)
+        B.multi_line++;  /* a firmware fault: two lines driven against each other */
+    return v > 1.0 ? 1.0 : v;
+}
+
+static double node_at(uint64_t t)
+{
+    uint64_t dt = t - B.t_change;
+    if (dt >= B.settle)
+        return B.target;
+    return B.node_from + (B.target - B.node_from) * (double)dt / (double)B.settle;
+}
+
+static void state_changed(void)
+{
+    uint8_t *d = B.level[port_index(MUX_S0_PORT_CHAR)];
+    int ch = d[MUX_SHIFT] | d[MUX_SHIFT + 1] << 1 | d[MUX_SHIFT + 2] << 2 | d[MUX_SHIFT + 3] << 3;
+    int en = !B.level[port_index(MUX_EN_PORT_CHAR)][MUX_EN_BIT];
+    uint32_t key = B.latched | (uint32_t)ch << 16 | (uint32_t)en << 20;
+    if (key == B.key)
+        return;
+    uint64_t now = B.avr->cycle;
+    if (getenv("VITAC_SIM_TRACE"))
+        fprintf(stderr, "state %llu key %06x\n", (unsigned long long)now, key);
+    B.node_from = node_at(now);
+    B.t_change = now;
+    B.key = key;
+    if (key == (1u | 1u << 20)) {  /* line 0 alone, channel 0, enabled: a new frame begins */
+        B.map_index++;
+        B.frame_mark = 1;
+    }
+    B.target = unit_voltage(key);
+}
+
+static void pin_changed(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    int port = (int)(intptr_t)param;
+    int bit = irq->irq;
+    uint8_t old = B.level[port][bit];
+    B.level[port][bit] = value & 1;
+    if (old == (value & 1))
+        return;
+    int rising = value & 1;
+    if (port == port_index(SR_CLOCK_PORT_CHAR) && bit == SR_CLOCK_BIT && rising)
+        B.chain = (uint16_t)(B.chain << 1 | B.level[port_index(SR_DATA_PORT_CHAR)][SR_DATA_BIT]);
+    else if (port == port_index(SR_LATCH_PORT_CHAR) && bit == SR_LATCH_BIT && rising)
+        B.latched = B.chain;
+}
+
+/* simavr reports a port write pin by pin, then as a whole: the board state is evaluated on the
+ * whole-port report, so one write that changes four select bits is one switch, as on the chip. */
+static void port_written(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)value; (void)param;
+    state_changed();
+}
+
+static uint16_t code_to_mv(uint16_t code)
+{
+    return (uint16_t)(((uint32_t)code * VCC_MV + 1022) / 1023);
+}
+
+static uint16_t adc_code(double v)
+{
+    double c = floor(v * 1024.0);
+    return c < 0 ? 0 : c > 1023 ? 1023 : (uint16_t)c;
+}
+
+static void apply_pending(void)
+{
+    if (!B.pending)
+        return;
+    avr_raise_irq(B.adc_in, B.pending_mv);
+    B.pending = 0;
+}
+
+static avr_cycle_count_t conversion_done(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr; (void)when; (void)param;
+    apply_pending();
+    return 0;
+}
+
+static avr_cycle_count_t sample_hold(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)avr; (void)param;
+    uint64_t dt = when - B.t_change;
+    if (dt < B.min_settle)
+        B.min_settle = dt;
+    if (dt < B.settle)
+        B.unsettled++;
+    B.sh_count++;
+    if (B.frame_mark && B.key == (1u | 1u << 20)) {
+        B.frame_mark = 0;
+        if (B.n_frame_starts == B.cap_frame_starts) {
+            B.cap_frame_starts = B.cap_frame_starts ? 2 * B.cap_frame_starts : 1024;
+            B.frame_starts = realloc(B.frame_starts, B.cap_frame_starts * sizeof *B.frame_starts);
+        }
+        B.frame_starts[B.n_frame_starts++] = B.conv_start;
+    }
+    B.pending_mv = code_to_mv(adc_code(node_at(when)));
+    if (getenv("VITAC_SIM_TRACE"))
+        fprintf(stderr, "S/H %llu start %llu key %06x dt %llu code %u map %ld\n", (unsigned long long)when,
+                (unsigned long long)B.conv_start, B.key, (unsigned long long)dt, adc_code(node_at(when)), B.map_index);
+    B.pending = 1;
+    B.pending_when = B.conv_start + B.conv_cycles;
+    return 0;
+}
+
+static void conversion_started(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)value; (void)param;
+    avr_t *avr = B.avr;
+    /* A free-running conversion starts in the same cycle as the previous one completes. */
+    if (B.pending && B.pending_when <= avr->cycle)
+        apply_pending();
+    uint32_t div = avr->data[ADCSRA_ADDR] & 7;
+    if (!div)
+        div = 1;
+    uint32_t clocks = B.adc->first ? 25 : 13;
+    /* the same integer arithmetic as simavr's conversion timer, so both end in the same cycle */
+    B.conv_cycles = avr_hz_to_cycles(avr, (F_CPU >> div) / clocks);
+    B.conv_start = avr->cycle;
+    uint32_t ps = 1u << div;
+    uint32_t sh = B.adc->first ? 27 * ps / 2 : 3 * ps / 2;
+    B.conversions++;
+    avr_cycle_timer_register(avr, sh, sample_hold, NULL);
+    avr_cycle_timer_register(avr, B.conv_cycles, conversion_done, NULL);
+}
+
+static void uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)param;
+    uint8_t b = (uint8_t)value;
+    if (B.tx)
+        fwrite(&b, 1, 1, B.tx);
+    if (B.tx_times) {
+        uint64_t c = B.avr->cycle;
+        fwrite(&c, sizeof c, 1, B.tx_times);
+    }
+    B.tx_bytes++;
+}
+
+static void uart_xoff(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)param;
+    B.xoff = value != 0;
+}
+
+static void uart_xon(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq; (void)param;
+    if (value)
+        B.xoff = 0;
+}
+
+static uint64_t uart_byte_cycles(void)
+{
+    uint32_t ubrr = B.avr->data[UBRR0L_ADDR];
+    int u2x = (B.avr->data[UCSR0A_ADDR] >> 1) & 1;
+    return (uint64_t)10 * 8 * (ubrr + 1) * (u2x ? 1 : 2);
+}
+
+/* Send the scripted host bytes one per character time, holding back while simavr says XOFF. */
+static avr_cycle_count_t rx_pump(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)param;
+    if (getenv("VITAC_SIM_DEBUG")) fprintf(stderr, "rx_pump %llu next %zu pos %zu xoff %d\n", (unsigned long long)when, B.rx_next, B.rx_pos, B.xoff);
+    while (B.rx_next < B.n_rx) {
+        rx_event_t *e = &B.rx[B.rx_next];
+        if (when < e->cycle)
+            return e->cycle;
+        if (B.rx_pos == e->len) {
+            B.rx_next++;
+            B.rx_pos = 0;
+            continue;
+        }
+        if (!B.xoff)
+            avr_raise_irq(B.uart_in, e->bytes[B.rx_pos++]);
+        return when + uart_byte_cycles();
+    }
+    (void)avr;
+    return 0;
+}
+
+/* Debug aid (VITAC_SIM_PCTRACE=1): print the program counter every 500 cycles. */
+static avr_cycle_count_t pc_trace(struct avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    (void)param;
+    fprintf(stderr, "pc %llu 0x%04x\n", (unsigned long long)when, avr->pc);
+    return when + (getenv("VITAC_SIM_PCSTEP") ? atoi(getenv("VITAC_SIM_PCSTEP")) : 500);
+}
+
+static int hexval(int c)
+{
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+static int load_rx(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        fprintf(stderr, "error: cannot open rx script %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    B.rx = calloc(MAX_RX_EVENTS, sizeof *B.rx);
+    char line[65536];
+    while (fgets(line, sizeof line, f)) {
+        double us;
+        int off = 0;
+        if (line[0] == '#' || sscanf(line, "%lf %n", &us, &off) < 1)
+            continue;
+        if (B.n_rx == MAX_RX_EVENTS) {
+            fprintf(stderr, "error: rx script %s has more than %d events\n", path, MAX_RX_EVENTS);
+            fclose(f);
+            return -1;
+        }
+        rx_event_t *e = &B.rx[B.n_rx++];
+        e->cycle = (uint64_t)llround(us * (F_CPU / 1e6));
+        e->bytes = malloc(strlen(line) / 2 + 1);
+        for (char *p = line + off; hexval(p[0]) >= 0 && hexval(p[1]) >= 0; p += 2)
+            e->bytes[e->len++] = (uint8_t)(hexval(p[0]) << 4 | hexval(p[1]));
+    }
+    fclose(f);
+    for (size_t i = 1; i < B.n_rx; i++)
+        if (B.rx[i].cycle < B.rx[i - 1].cycle) {
+            fprintf(stderr, "error: rx script %s is not in time order\n", path);
+            return -1;
+        }
+    return 0;
+}
+
+static int load_maps(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fprintf(stderr, "error: cannot open maps %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    fseek(f, 0, SEEK_END);
+    long size = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    size_t per = (size_t)B.map_rows * B.map_cols * sizeof(double);
+    if (size <= 0 || size % per) {
+        fprintf(stderr, "error: maps %s: %ld bytes is not a whole number of %dx%d float64 maps\n", path, size,
+                B.map_rows, B.map_cols);
+        fclose(f);
+        return -1;
+    }
+    B.n_maps = (size_t)size / per;
+    B.maps = malloc((size_t)size);
+    size_t got = fread(B.maps, 1, (size_t)size, f);
+    fclose(f);
+    return got == (size_t)size ? 0 : -1;
+}
+
+static avr_io_t *find_io(const char *kind)
+{
+    for (avr_io_t *io = B.avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, kind))
+            return io;
+    return NULL;
+}
+
+static void usage(void)
+{
+    fprintf(stderr,
+            "usage: vitac_board --elf FIRMWARE.elf --ms SIM_MS [--maps MAPS.f64] [--map-rows 16] [--map-cols 16]\n"
+            "                   [--rx SCRIPT] [--tx OUT.bin] [--tx-times OUT.u64] [--summary OUT.json] [--settle-ns 4000]\n");
+}
+
+static void write_summary(const char *path)
+{
+    FILE *f = path ? fopen(path, "w") : NULL;
+    if (!f)
+        return;
+    fprintf(f, "{\"cycles\": %llu, \"f_cpu\": %u, \"conversions\": %llu, \"sample_holds\": %llu, ",
+            (unsigned long long)B.avr->cycle, F_CPU, (unsigned long long)B.conversions, (unsigned long long)B.sh_count);
+    fprintf(f, "\"maps_used\": %ld, \"tx_bytes\": %llu, \"unsettled\": %llu, \"multi_line\": %llu, ",
+            B.map_index + 1, (unsigned long long)B.tx_bytes, (unsigned long long)B.unsettled,
+            (unsigned long long)B.multi_line);
+    fprintf(f, "\"min_settle_cycles\": %llu, \"settle_cycles\": %llu, \"frame_start_cycles\": [",
+            (unsigned long long)(B.sh_count ? B.min_settle : 0), (unsigned long long)B.settle);
+    for (size_t i = 0; i < B.n_frame_starts; i++)
+        fprintf(f, "%s%llu", i ? ", " : "", (unsigned long long)B.frame_starts[i]);
+    fprintf(f, "]}\n");
+    fclose(f);
+}
+
+int main(int argc, char **argv)
+{
+    const char *elf = NULL, *maps = NULL, *rx = NULL, *tx = NULL, *summary = NULL, *tx_times = NULL;
+    double ms = -1, settle_ns = 4000;
+    B.map_rows = B.map_cols = 16;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (!v) {
+            usage();
+            return 2;
+        }
+        i++;
+        if (!strcmp(a, "--elf")) elf = v;
+        else if (!strcmp(a, "--maps")) maps = v;
+        else if (!strcmp(a, "--rx")) rx = v;
+        else if (!strcmp(a, "--tx")) tx = v;
+        else if (!strcmp(a, "--summary")) summary = v;
+        else if (!strcmp(a, "--tx-times")) tx_times = v;
+        else if (!strcmp(a, "--ms")) ms = atof(v);
+        else if (!strcmp(a, "--settle-ns")) settle_ns = atof(v);
+        else if (!strcmp(a, "--map-rows")) B.map_rows = atoi(v);
+        else if (!strcmp(a, "--map-cols")) B.map_cols = atoi(v);
+        else {
+            usage();
+            return 2;
+        }
+    }
+    if (!elf || ms <= 0 || B.map_rows < 1 || B.map_rows > 16 || B.map_cols < 1 || B.map_cols > 16 || settle_ns < 0) {
+        usage();
+        return 2;
+    }
+    for (uint16_t k = 0; k < 1024; k++)  /* the mV encoding must reproduce every code exactly */
+        if ((uint32_t)code_to_mv(k) * 1023 / VCC_MV != k) {
+            fprintf(stderr, "error: millivolt encoding broken at code %u\n", k);
+            return 1;
+        }
+    if (maps && load_maps(maps))
+        return 2;
+    if (rx && load_rx(rx))
+        return 2;
+
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf, &fw)) {
+        fprintf(stderr, "error: cannot read firmware %s\n", elf);
+        return 2;
+    }
+    B.avr = avr_make_mcu_by_name("atmega328p");
+    if (!B.avr) {
+        fprintf(stderr, "error: simavr has no atmega328p\n");
+        return 1;
+    }
+    avr_init(B.avr);
+    B.avr->log = getenv("VITAC_SIM_LOG") ? atoi(getenv("VITAC_SIM_LOG")) : LOG_ERROR;
+    avr_load_firmware(B.avr, &fw);
+    B.avr->frequency = F_CPU;
+    B.avr->vcc = B.avr->avcc = B.avr->aref = VCC_MV;
+
+    B.adc = (avr_adc_t *)find_io("adc");
+    if (!B.adc) {
+        fprintf(stderr, "error: simavr ADC not found\n");
+        return 1;
+    }
+    B.adc_in = avr_io_getirq(B.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0 + ADC_SENSE_CHANNEL);
+    avr_irq_register_notify(avr_io_getirq(B.avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER), conversion_started, NULL);
+
+    const char ports[3] = {'B', 'C', 'D'};
+    for (int p = 0; p < 3; p++)
+        for (int bit = 0; bit < 8; bit++)
+            avr_irq_register_notify(avr_io_getirq(B.avr, AVR_IOCTL_IOPORT_GETIRQ(ports[p]), bit), pin_changed,
+                                    (void *)(intptr_t)p);
+    for (int p = 0; p < 3; p++)
+        avr_irq_register_notify(avr_io_getirq(B.avr, AVR_IOCTL_IOPORT_GETIRQ(ports[p]), IOPORT_IRQ_PIN_ALL),
+                                port_written, NULL);
+    B.level[port_index(MUX_EN_PORT_CHAR)][MUX_EN_BIT] = 1;  /* undriven E: treat as inhibited */
+
+    uint32_t flags = 0;
+    avr_ioctl(B.avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(uint32_t)(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
+    avr_ioctl(B.avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    avr_irq_register_notify(avr_io_getirq(B.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(B.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff, NULL);
+    avr_irq_register_notify(avr_io_getirq(B.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon, NULL);
+    B.uart_in = avr_io_getirq(B.avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+
+    if ((tx && !(B.tx = fopen(tx, "wb"))) || (tx_times && !(B.tx_times = fopen(tx_times, "wb")))) {
+        fprintf(stderr, "error: cannot write %s: %s\n", B.tx ? tx_times : tx, strerror(errno));
+        return 2;
+    }
+    B.settle = (uint64_t)llround(settle_ns * F_CPU / 1e9);
+    B.min_settle = UINT64_MAX;
+    B.map_index = -1;
+    B.key = 0;
+    if (B.n_rx)
+        avr_cycle_timer_register(B.avr, B.rx[0].cycle ? B.rx[0].cycle : 1, rx_pump, NULL);
+
+    if (getenv("VITAC_SIM_PCTRACE"))
+        avr_cycle_timer_register(B.avr, 1, pc_trace, NULL);
+    uint64_t end = (uint64_t)llround(ms * F_CPU / 1e3);
+    int status = 0;
+    while (B.avr->cycle < end) {
+        int state = avr_run(B.avr);
+        if (state == cpu_Done || state == cpu_Crashed) {
+            fprintf(stderr, "error: firmware stopped (%s) at cycle %llu\n", state == cpu_Done ? "done" : "crashed",
+                    (unsigned long long)B.avr->cycle);
+            status = 1;
+            break;
+        }
+    }
+    if (getenv("VITAC_SIM_DEBUG"))
+        fprintf(stderr, "pc 0x%x cycle %llu sreg-I %d\n", B.avr->pc, (unsigned long long)B.avr->cycle, B.avr->sreg[7]);
+    if (getenv("VITAC_SIM_PEEK"))
+        for (char *s = getenv("VITAC_SIM_PEEK"); *s;) {
+            unsigned a = (unsigned)strtoul(s, &s, 16);
+            fprintf(stderr, "mem[0x%x] = 0x%02x\n", a, B.avr->data[a]);
+            while (*s == ',') s++;
+        }
+    if (B.tx)
+        fclose(B.tx);
+    if (B.tx_times)
+        fclose(B.tx_times);
+    write_summary(summary);
+    return status;
+}

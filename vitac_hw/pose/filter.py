@@ -35,7 +35,8 @@ class FilterConfig:
     free_weight: float = 1.0
     behind_mm: float = 2.0           # depth behind a pressed unit that must be outside the object
     motion_trans_mm: float = 0.4     # diffusion per update on top of the gripper motion
-    motion_rot_deg: float = 1.2
+    motion_rot_deg: float = 0.6
+    motion_pivot_deg: float = 3.0    # extra turn about the closing axis (in-hand pivoting), when given
     rough_trans_mm: float = 0.25     # roughening after resampling
     rough_rot_deg: float = 0.5
     mode_trans_mm: float = 4.0       # particles within this of a mode's seed belong to it ...
@@ -106,17 +107,26 @@ class ParticleFilter:
         self.t = c_world - self.R @ self.centre + self.rng.normal(0.0, trans_sigma_mm, (n, 3))
         self.weights = np.full(n, 1.0 / n)
 
-    def predict(self, delta: np.ndarray, pivot: np.ndarray) -> None:
-        """Apply the gripper's motion ``delta`` (base-frame 4x4), then diffuse about ``pivot`` (the grasp)."""
+    def predict(self, delta: np.ndarray, pivot: np.ndarray, pivot_axis: np.ndarray | None = None) -> None:
+        """Apply the gripper's motion ``delta`` (base-frame 4x4), then diffuse about ``pivot`` (the grasp).
+
+        ``pivot_axis`` (the closing axis) gets extra rotation noise: a pinch grasp lets the object turn
+        about it far more easily than about any other axis.
+        """
         c = self.config
         d = np.asarray(delta, float)
         self.R = d[:3, :3] @ self.R
         self.t = self.t @ d[:3, :3].T + d[:3, 3]
-        self._jitter(c.motion_trans_mm, c.motion_rot_deg, np.asarray(pivot, float))
+        axis = None if pivot_axis is None else (np.asarray(pivot_axis, float), c.motion_pivot_deg)
+        self._jitter(c.motion_trans_mm, c.motion_rot_deg, np.asarray(pivot, float), axis)
 
-    def _jitter(self, trans_mm: float, rot_deg: float, pivot: np.ndarray) -> None:
+    def _jitter(self, trans_mm: float, rot_deg: float, pivot: np.ndarray,
+                axis: tuple[np.ndarray, float] | None = None) -> None:
         n = len(self.t)
-        dr = random_rotations(n, rot_deg, self.rng)
+        rotvec = self.rng.normal(0.0, np.radians(rot_deg), (n, 3))
+        if axis is not None:
+            rotvec += np.outer(self.rng.normal(0.0, np.radians(axis[1]), n), axis[0])
+        dr = Rotation.from_rotvec(rotvec).as_matrix()
         self.R = dr @ self.R
         self.t = np.einsum("nij,nj->ni", dr, self.t - pivot) + pivot + self.rng.normal(0.0, trans_mm, (n, 3))
 

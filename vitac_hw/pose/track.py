@@ -51,7 +51,8 @@ def track(readings: Iterable[Reading], obj: ObjectModel, field: DistanceField, p
     for r in readings:
         start = time.perf_counter()
         if last_ee is not None:
-            pf.predict(r.ee_pose @ np.linalg.inv(last_ee), grasp_pivot(grip, r.ee_pose, r.opening_mm))
+            pf.predict(r.ee_pose @ np.linalg.inv(last_ee), grasp_pivot(grip, r.ee_pose, r.opening_mm),
+                       r.ee_pose[:3, 1])                               # the closing axis: EE +y
         last_ee = r.ee_pose
         obs = observe(grip, r.ee_pose, r.opening_mm, np.asarray(r.counts, float) - baseline, threshold,
                       pf.config.behind_mm)

@@ -125,3 +125,14 @@ def test_bench_pose_json():
     b = json.loads(p.stdout)
     assert b["particles"] == 300 and b["contacts"] == 16
     assert b["evals_per_s"] > 0 and b["step_hz"] > 0
+
+
+def test_other_pad_designs_flow_through(tmp_path):
+    design = tmp_path / "pad8.toml"
+    design.write_text('schema = 1\nname = "coarse-8x8"\nrows = 8\ncols = 8\npitch_mm = 3.5\n')
+    p = run("pose", "--pad-design", str(design), "--sequences", "1", "--seed", "5", "--particles", "1000", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["two_fingers"]["add_s_mm_median"] < 3.0          # a coarser pad still locks on
+    design.write_text('schema = 1\nrows = 8\ncols = 8\npitch_mm = -1\n')
+    _one_line_error(run("pose", "--pad-design", str(design), "--sequences", "1"), "pitch_mm")

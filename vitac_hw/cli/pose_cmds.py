@@ -16,6 +16,8 @@ from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
 from vitac_hw.errors import UserError
+from vitac_hw.pad.design import DesignError, load_design
+from vitac_hw.pad.geometry import pad_geometry
 from vitac_hw.points import GripperModel
 from vitac_hw.pose.evaluate import benchmark
 from vitac_hw.pose.export import estimate_rows, write_csv
@@ -57,6 +59,7 @@ def pose(
     grasp_shift_mm: tuple[float, float] = typer.Option((0.0, 0.0), help="Simulated grasps: move the planned grasp "
                                                        "across and along the fingers, mm (hexkey: -25 0 leaves "
                                                        "only the long arm on the pads)."),
+    pad_design: Path = typer.Option(None, help="Pad design file on both fingers (default: the paper's 16x16 pad)."),
     out: Path = typer.Option(None, "--out", "-o", help="Write per-step poses (and errors) as CSV."),
     plot: Path = typer.Option(None, "--plot", help="Figure of the first run: .png (one panel per phase), "
                               ".gif or .mp4 (every step)."),
@@ -71,11 +74,12 @@ def pose(
     try:
         if plot is not None:
             check_plot_path(plot)
+        grip = GripperModel(pad_geometry(load_design(pad_design)))
         obj, field = _object_and_field(obj_name)
         config = FilterConfig(particles=particles)
         if recording is not None:
-            _track_recording(recording, obj, field, config, threshold, prior_trans_mm, prior_rot_deg, out, plot,
-                             as_json)
+            _track_recording(recording, obj, field, config, grip, threshold, prior_trans_mm, prior_rot_deg, out,
+                             plot, as_json)
             return
         spec = SequenceSpec(seed=seed, threshold_counts=threshold, prior_trans_mm=prior_trans_mm,
                             prior_rot_deg=prior_rot_deg, grasp_shift_mm=tuple(grasp_shift_mm))
@@ -83,7 +87,7 @@ def pose(
                       console=console, transient=True) as bar:
             task = bar.add_task("", total=sequences)
             summary, results = benchmark(obj, field, sequences, seed, config, spec,
-                                         progress=lambda: bar.advance(task))
+                                         progress=lambda: bar.advance(task), gripper=grip)
         if out is not None:
             pts = obj.surface_points()
             rows = []
@@ -96,7 +100,7 @@ def pose(
             first = results[0]
             plot_track(plot, obj, first.estimates, [s.truth for s in first.sequence.steps],
                        [s.phase for s in first.sequence.steps])
-    except UserError as exc:
+    except (UserError, DesignError) as exc:
         fail(str(exc))
     summary["particles"] = particles
     if as_json:
@@ -105,11 +109,13 @@ def pose(
     _print_summary(summary)
 
 
-def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config: FilterConfig, threshold: float,
-                     prior_trans_mm: float, prior_rot_deg: float, out: Path | None, plot: Path | None,
-                     as_json: bool) -> None:
+def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config: FilterConfig, grip: GripperModel,
+                     threshold: float, prior_trans_mm: float, prior_rot_deg: float, out: Path | None,
+                     plot: Path | None, as_json: bool) -> None:
     readings, baseline = recording_readings(path)
-    grip = GripperModel()
+    if baseline.shape[1:] != (grip.pad.rows, grip.pad.cols):
+        raise UserError(f"{path}: frames are {baseline.shape[1]}x{baseline.shape[2]} but the pad design has "
+                        f"{grip.pad.rows}x{grip.pad.cols} units; pass its --pad-design")
     first = readings[0]
     grasp_to_ee = np.eye(4)
     grasp_to_ee[:3, 3] = grasp_pivot(grip, np.eye(4), 0.0)

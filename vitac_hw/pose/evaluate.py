@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from vitac_hw.points import GripperModel
 from vitac_hw.pose.field import DistanceField
 from vitac_hw.pose.filter import FilterConfig
 from vitac_hw.pose.metrics import add_s, pose_errors, symmetric_rotation_error_deg
@@ -24,13 +25,14 @@ class SequenceResult:
     estimates: list[Estimate]
 
 
-def run_sequence(obj: ObjectModel, field: DistanceField, spec: SequenceSpec,
-                 config: FilterConfig | None = None) -> SequenceResult:
-    """Simulate one grasp and track it."""
-    seq = simulate(obj, spec)
+def run_sequence(obj: ObjectModel, field: DistanceField, spec: SequenceSpec, config: FilterConfig | None = None,
+                 gripper: GripperModel | None = None) -> SequenceResult:
+    """Simulate one grasp and track it, with the same gripper and pads on both sides."""
+    grip = gripper or GripperModel()
+    seq = simulate(obj, spec, grip)
     readings = [Reading(s.t, s.ee_pose, s.opening_mm, s.counts) for s in seq.steps]
     est = track(readings, obj, field, seq.prior_pose, spec.prior_trans_mm, spec.prior_rot_deg, seq.baseline,
-                spec.threshold_counts, config, seed=spec.seed)
+                spec.threshold_counts, config, grip, seed=spec.seed)
     return SequenceResult(seq, est)
 
 
@@ -78,12 +80,13 @@ def summarize(results: list[SequenceResult], obj: ObjectModel) -> dict:
 
 
 def benchmark(obj: ObjectModel, field: DistanceField, sequences: int, seed: int, config: FilterConfig | None = None,
-              spec: SequenceSpec | None = None, progress: Callable[[], None] | None = None) -> tuple[dict, list]:
+              spec: SequenceSpec | None = None, progress: Callable[[], None] | None = None,
+              gripper: GripperModel | None = None) -> tuple[dict, list]:
     """Track ``sequences`` seeded grasps (seeds seed, seed+1, ...) and summarize them."""
     base = spec or SequenceSpec()
     results = []
     for k in range(sequences):
-        results.append(run_sequence(obj, field, SequenceSpec(**{**base.__dict__, "seed": seed + k}), config))
+        results.append(run_sequence(obj, field, replace(base, seed=seed + k), config, gripper))
         if progress:
             progress()
     return summarize(results, obj), results

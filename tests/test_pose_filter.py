@@ -64,13 +64,13 @@ def test_filter_recovers_a_hidden_pose_from_surface_contacts(key_and_field):
     prior = _pose([10.0 + 3, -20.0 - 3, 35.0 + 4], [14.0, -6.0, 31.0])
     pf = ParticleFilter(field, key.mesh.centroid, FilterConfig(particles=1500), seed=1)
     pf.initialize(prior, 3.0, 6.0)
-    for _ in range(12):
+    for _ in range(30):                                            # a static grasp: keep observing
         pf.predict(np.eye(4), contacts.mean(axis=0))
         pf.update(Observation(contacts))
     best = pf.modes()[0].pose
     ref = key.surface_points(800)
     assert add_s(best, truth, ref) < 1.0
-    assert rotation_error_deg(best, truth) < 3.0
+    assert rotation_error_deg(best, truth) < 2.5
 
 
 def test_zero_contacts_coast(key_and_field):

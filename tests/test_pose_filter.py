@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 from scipy.spatial.transform import Rotation
 
-from vitac_hw.pose.field import distance_field
+from vitac_hw.pose.field import build_field
 from vitac_hw.pose.filter import FilterConfig, Observation, ParticleFilter, systematic_resample
 from vitac_hw.pose.metrics import add_s, rotation_error_deg
 from vitac_hw.pose.objects import hex_key
@@ -44,7 +44,7 @@ def test_resampler_never_indexes_past_the_end():
 @pytest.fixture(scope="module")
 def key_and_field():
     key = hex_key()
-    return key, distance_field(key.mesh)
+    return key, build_field(key.mesh)                      # no disk cache: tests leave ~/.cache alone
 
 
 def _pose(rotvec_deg, t) -> np.ndarray:

@@ -97,30 +97,30 @@ def simulate(obj: ObjectModel, spec: SequenceSpec, gripper: GripperModel | None 
     t = 0.5
     for phase, n in zip(PHASES, spec.steps, strict=True):
         for k in range(n):
-            frac = (k + 1) / n
-            rel = actual.copy()
-            if phase == "one_finger":
-                rel[1, 3] += spec.standoff_mm / 2                 # pushed against finger 0
-                opening = 2 * half + spec.standoff_mm
-                force = (spec.touch_force_n * min(1.0, frac * 3), 0.0)
-            else:
-                opening = 2 * half
-                force = (spec.grip_force_n, spec.grip_force_n)
-                if phase != "two_fingers":
-                    ee = ee @ _wrist_step(twist_axis, twist_dir, spec)
-                if phase == "rotation":
-                    rel = _about_y(spec.rotation_deg * frac) @ actual
-                elif phase == "slip":
-                    rel = _about_y(spec.rotation_deg) @ actual
-                    rel[2, 3] -= spec.slip_mm * frac
-            if phase == "two_fingers" and k >= 2:
+            rel, opening, force = _phase_state(phase, (k + 1) / n, actual, half, spec)
+            if phase != "one_finger" and (phase != "two_fingers" or k >= 2):   # still while the grip settles
                 ee = ee @ _wrist_step(twist_axis, twist_dir, spec)
-            counts = np.stack([
-                pad.read(press(grip, finger, ee @ grasp_to_ee @ rel, obj, f), t)
-                for pad, finger, f in zip(pads, grip.finger_poses(ee, opening), force, strict=True)])
-            seq.steps.append(Step(t, phase, ee.copy(), opening, counts, ee @ grasp_to_ee @ rel))
+            truth = ee @ grasp_to_ee @ rel
+            counts = np.stack([pad.read(press(grip, finger, truth, obj, f), t)
+                               for pad, finger, f in zip(pads, grip.finger_poses(ee, opening), force, strict=True)])
+            seq.steps.append(Step(t, phase, ee.copy(), opening, counts, truth))
             t += 1.0 / spec.rate_hz
     return seq
+
+
+def _phase_state(phase: str, frac: float, actual: np.ndarray, half: float,
+                 spec: SequenceSpec) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """Object-in-grasp pose, gripper opening and both fingers' forces ``frac`` of the way through a phase."""
+    rel = actual.copy()
+    if phase == "one_finger":
+        rel[1, 3] += spec.standoff_mm / 2                        # resting against finger 0 (grasp +y)
+        return rel, 2 * half + spec.standoff_mm, (spec.touch_force_n * min(1.0, 3 * frac), 0.0)
+    if phase == "rotation":
+        rel = _about_y(spec.rotation_deg * frac) @ actual
+    elif phase == "slip":
+        rel = _about_y(spec.rotation_deg) @ actual
+        rel[2, 3] -= spec.slip_mm * frac                         # toward the palm
+    return rel, 2 * half, (spec.grip_force_n, spec.grip_force_n)
 
 
 def press(gripper: GripperModel, finger_pose: np.ndarray, obj_pose: np.ndarray, obj: ObjectModel,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import re
 import tomllib
 
@@ -98,3 +99,63 @@ def test_cli_pinmap_bad_file_is_one_line_error(tmp_path):
     result = CliRunner().invoke(app, ["board", "pinmap", "--pinmap", str(bad)])
     assert isinstance(result.exception, UserError)  # main() prints it as one line and exits 2
     assert "not valid TOML" in str(result.exception)
+
+
+def test_pad_connectors_follow_the_pin_map(netlist_text, pinmap_data):
+    netlist = parse_netlist(netlist_text)
+    connectors = pinmap.parse_connectors(pinmap_data)
+    assert pinmap.check_connectors(connectors, netlist) == []
+    # Every ROW/COL line sits on exactly one pin of its connector, and that pin is the one the map names.
+    for con in connectors.values():
+        for line, pin in enumerate(con.line_pins):
+            on_ref = [n.pin for n in netlist.nets[con.net(line)] if n.ref == con.ref]
+            assert on_ref == [str(pin)], (con.name, line, on_ref)
+
+
+@pytest.mark.parametrize("name, a, b", [("COLS", 0, 1), ("ROWS", 3, 12), ("COLS", 15, 7)])
+def test_swapped_connector_pins_in_the_pin_map_fail(netlist_text, pinmap_data, name, a, b):
+    mutated = copy.deepcopy(pinmap_data)
+    pins = mutated["connectors"][name]["line_pins"]
+    pins[a], pins[b] = pins[b], pins[a]
+    problems = pinmap.check_connectors(pinmap.parse_connectors(mutated), parse_netlist(netlist_text))
+    ref = pinmap_data["connectors"][name]["ref"]
+    assert len(problems) == 2 and all(p.startswith(f"{name}: {ref} pin") for p in problems), problems
+
+
+def test_connector_reversed_in_the_schematic_fails(netlist_text, pinmap_data):
+    # Rewire J1 as if it were numbered from its far end: ROWk on pin 16-k.
+    def flip(m: re.Match) -> str:
+        return f'(node (ref "J1") (pin "{17 - int(m.group(1))}")'
+
+    flipped = re.sub(r'\(node \(ref "J1"\) \(pin "(\d+)"\)', flip, netlist_text)
+    assert flipped != netlist_text
+    problems = pinmap.check_connectors(pinmap.parse_connectors(pinmap_data), parse_netlist(flipped))
+    assert len(problems) == 16 and all(p.startswith("ROWS: J1") for p in problems), problems
+
+
+@pytest.mark.parametrize(
+    "edit, field",
+    [(lambda c: c["COLS"].pop("ref"), r"connectors\.COLS\.ref"),
+     (lambda c: c["ROWS"].update(line_pins=[1, 2, 2]), r"connectors\.ROWS\.line_pins uses pin 2"),
+     (lambda c: c["COLS"].update(line_pins=[0, 17]), r"connectors\.COLS\.line_pins must be pin numbers 1\.\.16"),
+     (lambda c: c["ROWS"].update(pins="16"), r"connectors\.ROWS\.pins"),
+     (lambda c: c.pop("ROWS"), r"missing \[connectors\.ROWS\]")],
+)
+def test_connector_field_errors_name_the_field(pinmap_data, edit, field):
+    edit(pinmap_data["connectors"])
+    with pytest.raises(UserError, match=field):
+        pinmap.parse_connectors(pinmap_data)
+
+
+def test_cli_pinmap_reports_a_mutated_connector_section(tmp_path, netlist_text):
+    text = pinmap.PINMAP_PATH.read_text()
+    cols = "line_pins = [16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1]"
+    assert cols in text
+    mutated = tmp_path / "pins.toml"
+    mutated.write_text(text.replace(cols, cols.replace("[16, 15,", "[15, 16,")))
+    net = tmp_path / "board.net"
+    net.write_text(netlist_text)
+    result = CliRunner().invoke(app, ["board", "pinmap", "--pinmap", str(mutated), "--netlist", str(net), "--json"])
+    assert result.exit_code == 1
+    problems = json.loads(result.stdout)["problems"]
+    assert any(p.startswith("COLS: J2 pin 15") for p in problems), problems

@@ -106,10 +106,28 @@ def nano_pin_number(label: str) -> str:
     raise KeyError(label)
 
 
+def _read_pinmap(path: Path | None = None) -> dict:
+    with open(path or KICAD_DIR / "pinmap.toml", "rb") as fh:
+        return tomllib.load(fh)
+
+
 def load_pinmap(path: Path | None = None) -> dict[str, dict]:
     """The shared pin map (kicad/pinmap.toml): signal -> {nano, port, bit, net}."""
-    with open(path or KICAD_DIR / "pinmap.toml", "rb") as fh:
-        return tomllib.load(fh)["signals"]
+    return _read_pinmap(path)["signals"]
+
+
+def load_connectors(path: Path | None = None) -> dict[str, dict]:
+    """The pad connectors of the pin map: name -> {ref, pins, net_prefix, line_pins} (line_pins[k] = pin of line k).
+
+    Validated fully by ``vitac_hw.board.pinmap``; here only what the generator relies on, so a bad map
+    stops the generator instead of drawing a wrong schematic."""
+    cons = _read_pinmap(path)["connectors"]
+    for name in ("ROWS", "COLS"):
+        c = cons[name]
+        pins = len(FFC16_PINS)
+        if c["pins"] != pins or len(set(c["line_pins"])) != 16 or not set(c["line_pins"]) <= set(range(1, pins + 1)):
+            raise ValueError(f"pinmap.toml connectors.{name}: need 16 distinct line_pins on a {pins}-pin connector")
+    return cons
 
 
 def r_ref_ohm() -> float:
@@ -147,12 +165,19 @@ def parts() -> list[Part]:
                      "12": "GND", "24": "+5V"})
     u3 = Part("U3", "CD74HC4067", "CD74HC4067", "SSOP-24_5.3x8.2mm_P0.65mm", "CD74HC4067SM96",
               "Texas Instruments", 1.05, "Column sense mux to A0", mux_nets)
-    j1 = Part("J1", "FFC_16", "ROWS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
-              "Pad row threads (driven)", {str(k + 1): f"ROW{k}" for k in range(16)})
-    # J2 numbers the columns from its far end (COLk on pin 16-k): it faces the mux, whose channels run the
-    # other way round the package, so this keeps the 16 column lines from crossing (docs/board.md).
-    j2 = Part("J2", "FFC_16", "COLS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
-              "Pad column threads (sensed)", {str(16 - k): f"COL{k}" for k in range(16)})
+    # Pad connectors: which pin carries line k comes from the pin map's [connectors] (J1 straight; J2 numbered
+    # from its far end, COLk on pin 16-k, because it faces the mux, whose channels run the other way round
+    # the package, so the 16 column lines do not cross; docs/board.md).
+    con = load_connectors()
+
+    def pad_nets(name: str) -> dict[str, str]:
+        c = con[name]
+        return {str(pin): f"{c['net_prefix']}{k}" for k, pin in enumerate(c["line_pins"])}
+
+    j1 = Part(con["ROWS"]["ref"], "FFC_16", "ROWS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
+              "Pad row threads (driven)", pad_nets("ROWS"))
+    j2 = Part(con["COLS"]["ref"], "FFC_16", "COLS", "Hirose_FH12-16S-0.5SH", "FH12-16S-0.5SH(55)", "Hirose", 1.45,
+              "Pad column threads (sensed)", pad_nets("COLS"))
     r1 = Part("R1", "R", ohm_value(r_ref_ohm()), "R_0603_1608Metric", "RC0603FR-0710KL", "Yageo", 0.10,
               "R_ref, sense pull-down on A0 (docs/board.md)", {"1": pm["ADC_SENSE"]["net"], "2": "GND"})
     r2 = Part("R2", "R", "1k", "R_0603_1608Metric", "RC0603FR-071KL", "Yageo", 0.10, "Power LED current limit",

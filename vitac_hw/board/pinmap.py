@@ -1,8 +1,10 @@
 """The one pin map (``kicad/pinmap.toml``): read it, check it is self-consistent, check the schematic obeys it.
 
-Facts used (independent of the schematic): the Arduino Nano header numbering and its
-ATmega328P port bits, the 74HC595 and CD74HC4067 pinouts from the TI datasheets. A wiring
-change made in only one place (pin map or schematic) shows up as a problem here.
+Two sections: ``[signals.*]`` (the Nano pins) and ``[connectors.*]`` (which pad-connector pin carries
+each pad line; the fabrication guide derives the pad's pin order from it). Facts used (independent of
+the schematic): the Arduino Nano header numbering and its ATmega328P port bits, the 74HC595 and
+CD74HC4067 pinouts from the TI datasheets. A wiring change made in only one place (pin map or
+schematic) shows up as a problem here.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ ENDPOINTS: dict[str, list[tuple[str, str, int]]] = {
     "ADC_SENSE": [("CD74HC4067", "COM", 1)],
 }
 DATASHEET_PINS = {"74HC595": HC595, "CD74HC4067": HC4067}
+CONNECTOR_NAMES = ("ROWS", "COLS")  # the board's pad connectors: driven rows, sensed columns
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,20 @@ class Signal:
     port: str
     bit: int
     net: str
+
+
+@dataclass(frozen=True)
+class PadConnector:
+    """One board connector for pad lines: line k (net ``f"{net_prefix}{k}"``) is on pin ``line_pins[k]``."""
+
+    name: str  # "ROWS" or "COLS"
+    ref: str  # board reference designator, e.g. "J2"
+    pins: int
+    net_prefix: str
+    line_pins: tuple[int, ...]
+
+    def net(self, line: int) -> str:
+        return f"{self.net_prefix}{line}"
 
 
 def parse_pinmap(data: dict) -> dict[str, Signal]:
@@ -71,15 +88,49 @@ def parse_pinmap(data: dict) -> dict[str, Signal]:
     return out
 
 
-def load_pinmap(path: Path = PINMAP_PATH) -> dict[str, Signal]:
+def parse_connectors(data: dict) -> dict[str, PadConnector]:
+    """Validate the ``[connectors.*]`` tables; errors name the connector and the field."""
+    tables = data.get("connectors")
+    if not isinstance(tables, dict):
+        raise UserError("pin map: no [connectors.*] tables")
+    out = {}
+    for name in CONNECTOR_NAMES:
+        con = tables.get(name)
+        if not isinstance(con, dict):
+            raise UserError(f"pin map: missing [connectors.{name}]")
+        for key, typ in (("ref", str), ("pins", int), ("net_prefix", str), ("line_pins", list)):
+            if not isinstance(con.get(key), typ) or isinstance(con.get(key), bool):
+                raise UserError(f"pin map: connectors.{name}.{key} missing or not a {typ.__name__}")
+        pins, line_pins = con["pins"], con["line_pins"]
+        if pins < 1:
+            raise UserError(f"pin map: connectors.{name}.pins must be positive, got {pins}")
+        bad = [p for p in line_pins if isinstance(p, bool) or not isinstance(p, int) or not 1 <= p <= pins]
+        if bad or not line_pins:
+            raise UserError(f"pin map: connectors.{name}.line_pins must be pin numbers 1..{pins}, got {bad or '[]'}")
+        twice = sorted({p for p in line_pins if line_pins.count(p) > 1})
+        if twice:
+            raise UserError(f"pin map: connectors.{name}.line_pins uses pin {twice[0]} for two lines")
+        out[name] = PadConnector(name, con["ref"], pins, con["net_prefix"], tuple(line_pins))
+    return out
+
+
+def _read(path: Path) -> dict:
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except OSError as exc:
         raise UserError(f"cannot read pin map {path}: {exc.strerror}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"pin map {path} is not valid TOML: {exc}") from exc
-    return parse_pinmap(data)
+
+
+def load_pinmap(path: Path = PINMAP_PATH) -> dict[str, Signal]:
+    return parse_pinmap(_read(path))
+
+
+def load_connectors(path: Path = PINMAP_PATH) -> dict[str, PadConnector]:
+    """The pad connectors of the pin map: what the board and the fabrication guide both wire by."""
+    return parse_connectors(_read(path))
 
 
 def self_check(signals: dict[str, Signal]) -> list[str]:
@@ -142,3 +193,22 @@ def _chain_problems(signals: dict[str, Signal], netlist: Netlist, registers: lis
     if chain is None or netlist.net_of(second, HC595["SER"]) != chain:
         return [f"{first[0]} QH' does not feed {second} SER: the registers are not daisy-chained"]
     return []
+
+
+def check_connectors(connectors: dict[str, PadConnector], netlist: Netlist) -> list[str]:
+    """Problems between the pin map's pad connectors and the schematic: line k of each connector must be on
+    net <prefix>k at its mapped pin, and no other pin of that connector may carry one of its lines."""
+    problems = []
+    for con in connectors.values():
+        for line, pin in enumerate(con.line_pins):
+            net = netlist.net_of(con.ref, str(pin))
+            if net != con.net(line):
+                problems.append(f"{con.name}: {con.ref} pin {pin} is on net {net!r}, pin map says {con.net(line)!r}")
+        mapped = {str(p) for p in con.line_pins}
+        for name, nodes in netlist.nets.items():
+            if not name.startswith(con.net_prefix) or not name[len(con.net_prefix):].isdigit():
+                continue
+            for n in nodes:
+                if n.ref == con.ref and n.pin not in mapped:
+                    problems.append(f"{con.name}: {con.ref} pin {n.pin} is on net {name!r}, not in the pin map")
+    return problems

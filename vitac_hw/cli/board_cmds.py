@@ -88,14 +88,16 @@ def pinmap_check(
     project_dir: Path = PROJECT_DIR,
     as_json: bool = typer.Option(False, "--json", help="Print the problems as JSON."),
 ) -> None:
-    """Check the pin map against the schematic netlist and the chips' datasheet pinouts; exit 1 on a mismatch."""
+    """Check the pin map (Nano signals and pad connectors) against the schematic netlist and the chips'
+    datasheet pinouts; exit 1 on a mismatch."""
     signals = pinmap.load_pinmap(pinmap_file)
+    connectors = pinmap.load_connectors(pinmap_file)
     if netlist_file is None:
         with tempfile.TemporaryDirectory() as tmp:
             netlist = load_netlist(kicad.export_netlist(kicad.find_project(project_dir), Path(tmp) / "board.net"))
     else:
         netlist = load_netlist(netlist_file)
-    problems = pinmap.check_netlist(signals, netlist)
+    problems = pinmap.check_netlist(signals, netlist) + pinmap.check_connectors(connectors, netlist)
     if as_json:
         print_json({"ok": not problems, "signals": len(signals), "problems": problems})
     else:

@@ -134,26 +134,32 @@ class ParticleFilter:
         """Per-particle cost: mean capped squared contact distance plus free-space penalties, in sigma^2."""
         c = self.config
         s2 = c.sigma_mm**2
-        cost = np.minimum(self._lookup(obs.contacts, exact=True) ** 2, c.cap_mm**2).mean(axis=1) / s2
+        to_grid = self._to_grid()
+        cost = np.minimum(self._lookup(to_grid, obs.contacts, exact=True) ** 2, c.cap_mm**2).mean(axis=1) / s2
         if self.field.signed:
             if len(obs.free):
-                sink = np.maximum(-self._lookup(obs.free) - c.free_margin_mm, 0.0)
+                sink = np.maximum(-self._lookup(to_grid, obs.free) - c.free_margin_mm, 0.0)
                 cost += c.free_weight * (sink**2).mean(axis=1) / s2
             if len(obs.behind):
-                inside = np.maximum(-self._lookup(obs.behind), 0.0)
+                inside = np.maximum(-self._lookup(to_grid, obs.behind), 0.0)
                 cost += c.free_weight * (inside**2).mean(axis=1) / s2
         return cost
 
-    def _lookup(self, points: np.ndarray, exact: bool = False) -> np.ndarray:
-        """(N, P) distance of base-frame points in each particle's object frame (grid index space)."""
+    def _to_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each particle's base-to-grid-index map, g = A p - b: A (3, N, 3) rows of R^T / h, b (3, N, 1)."""
         f = self.field
         inv_h = 1.0 / f.spacing
-        a = (self.R.transpose(2, 0, 1) * inv_h).astype(np.float32)              # (3, N, 3): rows of R^T / h
+        a = (self.R.transpose(2, 0, 1) * inv_h).astype(np.float32)
         b = (np.einsum("nji,nj->in", self.R, self.t) + f.origin[:, None]) * inv_h
+        return a, b.astype(np.float32)[:, :, None]
+
+    def _lookup(self, to_grid: tuple[np.ndarray, np.ndarray], points: np.ndarray, exact: bool = False) -> np.ndarray:
+        """(N, P) distance of base-frame points in each particle's object frame."""
+        a, b = to_grid
         g = a @ np.asarray(points, np.float32).T                                # (3, N, P)
-        g -= b.astype(np.float32)[:, :, None]
+        g -= b
         g = g.reshape(3, -1)
-        d = f.trilinear(g) if exact else f.nearest(g)
+        d = self.field.trilinear(g) if exact else self.field.nearest(g)
         return d.reshape(len(self.t), -1)
 
     def update(self, obs: Observation) -> bool:

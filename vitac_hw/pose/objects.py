@@ -35,10 +35,6 @@ class ObjectModel:
     symmetry_order: int = 1
     grasp: np.ndarray = field(default_factory=lambda: np.eye(4))
 
-    @property
-    def watertight(self) -> bool:
-        return bool(self.mesh.is_watertight)
-
     def surface_points(self, count: int = 2000, seed: int = 0) -> np.ndarray:
         """Evenly spread surface samples for ADD / ADD-S (seeded, so metrics are reproducible)."""
         pts, _ = trimesh.sample.sample_surface(self.mesh, count, seed=seed)

@@ -65,7 +65,6 @@ class Step:
 @dataclass
 class Sequence:
     spec: SequenceSpec
-    obj: ObjectModel
     prior_pose: np.ndarray    # planned object-to-base pose at the first step: the tracker's prior mean
     baseline: np.ndarray      # (2, rows, cols) unloaded counts (median of frames before the grasp)
     steps: list[Step] = field(default_factory=list)
@@ -93,7 +92,7 @@ def simulate(obj: ObjectModel, spec: SequenceSpec, gripper: GripperModel | None 
     ee[:3, 3] = rng.uniform(-200.0, 200.0, 3)
     twist_axis = _unit(rng.normal(size=3))
     twist_dir = _unit(rng.normal(size=3))
-    seq = Sequence(spec, obj, ee @ planned, baseline)
+    seq = Sequence(spec, ee @ planned, baseline)
     t = 0.5
     for phase, n in zip(PHASES, spec.steps, strict=True):
         for k in range(n):

@@ -36,9 +36,10 @@ from vitac_hw.gauges import GaugeError, open_gauge
 from vitac_hw.io.stream import open_port, request
 
 JOURNAL_VERSION = 1
-SETTLE_FORCE_N = 0.02      # gauge steadiness over the settle window: max(this, SETTLE_FORCE_REL * force)
+SETTLE_FORCE_N = 0.01      # gauge steadiness: peak-to-peak within 2 x max(this, SETTLE_FORCE_REL * force)
 SETTLE_FORCE_REL = 0.01
 HUMAN_TARGET_REL = 0.15    # a tech holding a manual stand is close enough within 15 % of the target
+STALL_S = 30.0             # an unattended stand that cannot hold a steady force this long is broken
 
 
 @dataclass
@@ -495,34 +496,40 @@ class Session:
         period = c.period_ms / 1000
         n_settle = max(3, int(round(c.settle_s / period)))
         n_cap = max(3, int(round(span_s / period)))
-        window: list[float] = []
-        taken = 0
-        while True:       # settle: frames taken while the load still moves are rejected
-            t, frame, f = self._sample()
-            taken += 1
-            window = (window + [f])[-n_settle:]
-            if len(window) == n_settle and self._steady(np.array(window), target):
+        rejected = 0
+        t_start = None
+        while True:
+            window: list[float] = []
+            while True:   # settle: frames taken while the load still moves are rejected
+                t, frame, f = self._sample()
+                t_start = t if t_start is None else t_start
+                window = (window + [f])[-n_settle:]
+                if len(window) == n_settle and self._steady(np.array(window), target):
+                    break
+                rejected += 1
+                if self.operator.interactive:
+                    self._show(target, f, tips, frame)
+                elif t - t_start > STALL_S:
+                    raise UserError(f"{step} {tag}: no steady force near {target:g} N within {STALL_S:g} s "
+                                    "(gauge noise or a slipping tip?)")
+            frames, fs, ts = [], [], []
+            while len(frames) < n_cap:
+                t, frame, f = self._sample()
+                if not self._steady(np.array(window + fs + [f]), target):
+                    break
+                frames.append(frame.astype(float))
+                fs.append(f)
+                ts.append(t)
+            if len(frames) == n_cap:
                 break
-            if self.operator.interactive:
-                self._show(target, f, tips, frame)
-        rejected = taken - n_settle
-        frames, fs, ts = [], [], []
-        while len(frames) < n_cap:
-            t, frame, f = self._sample()
-            if not self._steady(np.array(window + fs + [f]), target):
-                rejected += len(frames) + 1   # the load moved during capture: start the window again
-                frames, fs, ts = [], [], []
-                continue
-            frames.append(frame.astype(float))
-            fs.append(f)
-            ts.append(t)
+            rejected += n_settle + len(frames) + 1   # the load moved during capture: settle again
         stack = np.stack(frames)
         # rounded here, as the journal stores them, so a resumed run sees exactly what an uninterrupted one does
         return Point(press, step, tag, level, target, float(np.mean(fs)), float(np.std(fs)), float(np.mean(ts)),
                      np.round(stack.mean(axis=0), 3), np.round(stack.std(axis=0), 3), rejected, tips_json)
 
     def _steady(self, forces: np.ndarray, target: float) -> bool:
-        tol = max(SETTLE_FORCE_N, SETTLE_FORCE_REL * max(target, 0.0))
+        tol = max(SETTLE_FORCE_N, SETTLE_FORCE_REL * max(target, 0.0)) * (3 if self.operator.interactive else 1)
         if forces.size and np.ptp(forces) > 2 * tol:
             return False
         mean = float(np.mean(forces)) if forces.size else 0.0

@@ -1,0 +1,153 @@
+"""The calibration session end to end on simulated pads whose hidden parameters the tests know.
+
+Runs go through the real path: sim:// board and gauge ports, protocol v1 frames, the
+journal on disk. Sessions are shortened (fewer units, loads, levels) where the metric
+under test allows; one run checks every acceptance figure.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vitac_hw  # noqa: F401
+from vitac_hw.calibration import Calibration
+from vitac_hw.calibration.analysis import analyze
+from vitac_hw.calibration.session import Session, SessionConfig, staircase
+from vitac_hw.pad.physics import PadParams
+
+CLI = [str(Path(sys.executable).parent / "vitac-hw")]
+TINY = ["--units", "2", "--presses", "1", "--points", "12", "--loads", "11"]
+
+
+def _cli(args: list[str], **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(CLI + args, capture_output=True, text=True, timeout=240, **kw)
+
+
+def test_full_session_meets_every_acceptance_figure(tmp_path):
+    run = _cli(["calibrate", "t-full", "--port", "sim://t-full?seed=2&dead=1", "--gauge", "sim://gauge",
+                "--units", "4", "--json", "--out", str(tmp_path / "rec")])
+    assert run.returncode == 0, run.stderr
+    m = json.loads(run.stdout)
+    truth = PadParams.from_seed(2, dead_lines=True)
+    assert m["saturation_error_n"] <= 0.5
+    assert m["force_rel_rmse"] <= 0.05
+    assert m["cv_before"] / m["cv_after"] >= 3.0
+    assert m["crosstalk_residual_ratio"] < 0.01
+    expected = [f"row {r}" for r in truth.dead_rows] + [f"col {c}" for c in truth.dead_cols]
+    assert m["dead_lines_true"] == expected and m["dead_lines_found"] == expected
+    assert abs(m["hysteresis"] - 0.07) < 0.04          # the sim's unloading excess, averaged over the branch
+    # the record reloads and calibrates a fresh press of the same pad
+    cal = Calibration.load(m["record"])
+    assert cal.pad == "t-full" and cal.dead[~truth.alive_mask()].all()
+    report = Path(m["report"])
+    assert report.is_file() and {p.name for p in report.parent.glob("*.png")} >= {
+        "units.png", "blocks_heatmap.png", "blocks_box.png", "before_after.png"}
+
+
+@pytest.mark.parametrize("seed", [3, 8, 21, 34, 55])
+def test_dead_lines_are_always_flagged(seed, tmp_path):
+    name = f"t-dead{seed}"
+    cfg = SessionConfig(pad=name, port=f"sim://{name}?seed={seed}&dead=1", gauge="sim://gauge", units=1, presses=1,
+                        unit_forces=staircase(9), unload_forces=[], check_forces=[2.0, 5.0], loads=[11.0],
+                        check_load=11.0, crosstalk=False, preload_s=0.5)
+    points, ctx = Session(cfg, tmp_path).run()
+    truth = ctx["rig"].params
+    assert truth.dead_rows or truth.dead_cols
+    an = analyze(points, cfg, {}, truth)
+    assert an.metrics["dead_lines_found"] == an.metrics["dead_lines_true"]
+    assert an.calibration.dead[~truth.alive_mask()].all()
+    (unit,) = an.calibration.unit_fits
+    assert truth.alive_mask()[unit.row, unit.col]      # characterization avoided the broken thread
+
+
+def _record(path: Path) -> dict:
+    doc = json.loads((path / "calibration.json").read_text())
+    for key in ("session", "date"):
+        doc.pop(key)
+    doc["metrics"].pop("rejected_frames", None)
+    arrays = {name: np.load(path / f, allow_pickle=False).tolist() for name, f in doc["arrays"].items()}
+    return {"doc": doc, "arrays": arrays}
+
+
+def _journal_lines(path: Path) -> int:
+    try:
+        return path.read_text().count("\n")
+    except FileNotFoundError:
+        return 0
+
+
+def test_killed_session_resumes_to_the_same_result(tmp_path):
+    port = "sim://t-kill?seed=5"
+    ref = _cli(["calibrate", "t-kill", "--port", port, "--gauge", "sim://gauge", *TINY, "--no-report", "--json",
+                "--out", str(tmp_path / "ref")])
+    assert ref.returncode == 0, ref.stderr
+    total = _journal_lines(tmp_path / "ref" / "session" / "journal.jsonl")
+    out = tmp_path / "cut"
+    journal = out / "session" / "journal.jsonl"
+    rng = random.Random()
+    cuts = sorted(rng.sample(range(5, total - 5), 2))
+    for cut, sig in zip(cuts, (signal.SIGKILL, signal.SIGINT), strict=True):
+        proc = subprocess.Popen(CLI + ["calibrate", "t-kill", "--port", port, "--gauge", "sim://gauge", *TINY,
+                                       "--no-report", "--json", "--out", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while _journal_lines(journal) < cut and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode != 0, f"session finished before the cut at line {cut}"
+        assert "Traceback" not in err
+    with journal.open("a") as fh:          # a crash mid-write leaves half a line
+        fh.write('{"type":"point","press":')
+    done = _cli(["calibrate", "t-kill", "--port", port, "--gauge", "sim://gauge", *TINY, "--no-report", "--json",
+                 "--out", str(out)])
+    assert done.returncode == 0, done.stderr
+    assert _record(out) == _record(tmp_path / "ref"), f"cuts at journal lines {cuts}"
+
+
+def test_unplugged_board_loses_nothing_and_resume_matches(tmp_path):
+    args = ["--gauge", "sim://gauge", *TINY, "--no-report", "--json"]
+    ref = _cli(["calibrate", "t-plug", "--port", "sim://t-plug?seed=9", *args, "--out", str(tmp_path / "ref")])
+    assert ref.returncode == 0, ref.stderr
+    cut = _cli(["calibrate", "t-plug", "--port", "sim://t-plug?seed=9&unplug_after=60&unplug_for=9999", *args,
+                "--out", str(tmp_path / "cut")])
+    assert cut.returncode == 2 and "unplugged" in cut.stderr and "resume" in cut.stderr
+    assert len(cut.stderr.strip().splitlines()) == 1
+    assert _journal_lines(tmp_path / "cut" / "session" / "journal.jsonl") > 10
+    done = _cli(["calibrate", "t-plug", "--port", "sim://t-plug?seed=9", *args, "--out", str(tmp_path / "cut")])
+    assert done.returncode == 0, done.stderr
+    assert _record(tmp_path / "cut") == _record(tmp_path / "ref")
+
+
+def test_resume_on_another_pad_or_other_settings_is_refused(tmp_path):
+    args = ["--gauge", "sim://gauge", *TINY, "--no-report", "--out", str(tmp_path)]
+    cut = _cli(["calibrate", "t-other", "--port", "sim://t-other?seed=4&unplug_after=20&unplug_for=9999", *args])
+    assert cut.returncode == 2
+    other_seed = _cli(["calibrate", "t-other", "--port", "sim://t-other?seed=6", *args])
+    assert other_seed.returncode == 2 and "does not match" in other_seed.stderr
+    other_plan = _cli(["calibrate", "t-other", "--port", "sim://t-other?seed=4", *args[:-2], "--units", "3",
+                       "--out", str(tmp_path)])
+    assert other_plan.returncode == 2 and "other settings" in other_plan.stderr
+
+
+@pytest.mark.parametrize("args", [
+    ["calibrate", "../evil", "--port", "sim://x", "--gauge", "sim://gauge"],
+    ["calibrate", "a/b", "--port", "sim://x", "--gauge", "sim://gauge"],
+    ["calibrate", "pad3", "--gauge", "sim://gauge"],
+    ["calibrate", "pad3", "--port", "sim://pad3", "--gauge", "sim://gauge", "--loads", "1,x"],
+    ["calibrate", "pad3", "--port", "/dev/does-not-exist-vitac", "--gauge", "mark10:/dev/none"],
+])
+def test_bad_input_is_one_line_and_exit_2(args, tmp_path):
+    run = _cli(args + ["--out", str(tmp_path)])
+    assert run.returncode == 2
+    assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1

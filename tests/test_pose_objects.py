@@ -34,6 +34,16 @@ def test_builtins_are_closed_solids_with_their_grasp():
         assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
 
 
+def test_sizes_on_the_command_line():
+    key = load_object("hexkey:4,70,20").mesh
+    assert np.allclose(key.bounds[1] - key.bounds[0], [70.0, 20.0, 4.0])
+    peg = load_object("peg:8").mesh
+    assert np.allclose(peg.bounds[1] - peg.bounds[0], [50.0, 8.0, 8.0], atol=1e-6)
+    for bad in ("hexkey:x", "hexkey:1,2,3,4", "hexkey:-2", "spatula:3"):
+        with pytest.raises(UserError):
+            load_object(bad)
+
+
 def test_unknown_name_and_bad_files(tmp_path):
     with pytest.raises(UserError, match="unknown object"):
         load_object("teapot")

@@ -30,7 +30,8 @@ from vitac_hw.pose.recorded import recording_readings
 from vitac_hw.pose.sequences import SequenceSpec, simulate
 from vitac_hw.pose.track import track
 
-OBJECT_HELP = "Object: hexkey, spatula, peg, or a mesh file trimesh reads (.stl, .obj, .ply, ...)."
+OBJECT_HELP = ("Object: hexkey, spatula, peg (sizes in mm: hexkey:5,90,28, peg:10,50), or a mesh file trimesh "
+               "reads (.stl, .obj, .ply, ...).")
 
 
 def _object_and_field(name: str) -> tuple[ObjectModel, DistanceField]:

@@ -95,10 +95,17 @@ def peg(diameter_mm: float = 10.0, length_mm: float = 50.0) -> ObjectModel:
 BUILTINS = {"hexkey": hex_key, "spatula": spatula, "peg": peg}
 
 
+# Built-ins whose sizes can be given on the command line, ``name:a,b,...`` in mm, in this order.
+SIZED = {"hexkey": ("across_flats", "long_arm", "short_arm"), "peg": ("diameter", "length")}
+
+
 def load_object(name_or_path: str) -> ObjectModel:
-    """A built-in by name, or a mesh file; bad input raises :class:`UserError` with one clear line."""
-    if name_or_path in BUILTINS:
-        return BUILTINS[name_or_path]()
+    """A built-in by name (``hexkey:4,80,25`` sets sizes), or a mesh file; bad input raises
+    :class:`UserError` with one clear line."""
+    name, _, sizes = name_or_path.partition(":")
+    if name in BUILTINS and (not sizes or name in SIZED):
+        values = _sizes(name, sizes) if sizes else []
+        return BUILTINS[name](*values)
     path = Path(name_or_path)
     if not path.suffix:
         raise UserError(f"unknown object {name_or_path!r}: use one of {', '.join(BUILTINS)} or a mesh file path")
@@ -131,6 +138,17 @@ def _flat_grasp(grasp_point: tuple[float, float, float]) -> np.ndarray:
     pose[:3, :3] = _FLAT
     pose[:3, 3] = -_FLAT @ np.asarray(grasp_point, float)
     return pose
+
+
+def _sizes(name: str, text: str) -> list[float]:
+    fields = SIZED[name]
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or len(values) > len(fields) or min(values) <= 0:
+        raise UserError(f"{name}:{text}: give up to {len(fields)} positive sizes in mm ({', '.join(fields)})")
+    return values
 
 
 def _principal_axes(mesh: trimesh.Trimesh) -> np.ndarray:

@@ -50,6 +50,7 @@ class SequenceSpec:
     threshold_counts: float = 8.0     # baseline-subtracted counts above which a unit is a contact
     grasp_shift_mm: tuple[float, float] = (0.0, 0.0)   # move the planned grasp across / along the fingers
     dead_lines: bool | None = None    # None: the pad seed decides
+    adc_mode: str = "fast"            # readout noise: "fast" (1 MHz ADC clock, ~8 bits) or "precise"
 
 
 @dataclass
@@ -75,7 +76,7 @@ def simulate(obj: ObjectModel, spec: SequenceSpec, gripper: GripperModel | None 
     grip = gripper or GripperModel()
     rng = np.random.default_rng([0x9A5B, spec.seed])
     pads = [PadModel.from_seed(2 * spec.seed + k, grip.pad.rows, grip.pad.cols, spec.dead_lines) for k in (0, 1)]
-    baseline = np.stack([np.median([p.read(np.zeros(p.shape), 0.05 * i) for i in range(5)], axis=0)
+    baseline = np.stack([np.median([p.read(np.zeros(p.shape), 0.05 * i, spec.adc_mode) for i in range(5)], axis=0)
                          for p in pads])
 
     grasp_to_ee = np.eye(4)
@@ -100,7 +101,7 @@ def simulate(obj: ObjectModel, spec: SequenceSpec, gripper: GripperModel | None 
             if phase != "one_finger" and (phase != "two_fingers" or k >= 2):   # still while the grip settles
                 ee = ee @ _wrist_step(twist_axis, twist_dir, spec)
             truth = ee @ grasp_to_ee @ rel
-            counts = np.stack([pad.read(press(grip, finger, truth, obj, f), t)
+            counts = np.stack([pad.read(press(grip, finger, truth, obj, f), t, spec.adc_mode)
                                for pad, finger, f in zip(pads, grip.finger_poses(ee, opening), force, strict=True)])
             seq.steps.append(Step(t, phase, ee.copy(), opening, counts, truth))
             t += 1.0 / spec.rate_hz

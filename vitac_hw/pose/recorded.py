@@ -38,7 +38,8 @@ def gripper_events(rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         times.append(t)
         poses.append(pose)
         openings.append(opening)
-    return np.asarray(times), np.asarray(poses), np.asarray(openings)
+    order = np.argsort(times, kind="stable")           # pairing by time needs them in time order
+    return np.asarray(times)[order], np.asarray(poses)[order], np.asarray(openings)[order]
 
 
 def _finger_streams(rec: Recording) -> list[int | None]:

@@ -19,6 +19,9 @@
 #define ADC_RUNNING 1
 #define ADC_LAST 2
 #define TX_RING 512
+/* cycles since entry after which the second UART byte is given up (so the ISR stays well
+ * inside a fast-mode conversion: 208 cycles) */
+#define KICK_WAIT_MAX 130
 
 /* r30 := MUX_SEL_PORT with the select bits replaced by channel r30 (clobbers r31) */
 .macro MUX_VALUE
@@ -90,6 +93,27 @@ ADC_vect:
     push r23
     push r30
     push r31
+    /* hand the UART its next byte if it is free (the S/H wait has time for it) */
+    lds  r24, UCSR0A
+    sbrs r24, UDRE0
+    rjmp 8f
+    lds  r30, tx_tail
+    lds  r31, tx_tail+1
+    lds  r24, tx_head
+    cp   r30, r24
+    lds  r24, tx_head+1
+    cpc  r31, r24
+    breq 8f
+    adiw r30, 1
+    sts  tx_tail+1, r31
+    sts  tx_tail, r30
+    sbiw r30, 1
+    andi r31, hi8(TX_RING - 1)
+    subi r30, lo8(-(tx_ring))
+    sbci r31, hi8(-(tx_ring))
+    ld   r24, Z
+    sts  UDR0, r24
+8:
     lds  r24, adc_state
     cpi  r24, ADC_RUNNING
     breq 5f
@@ -108,6 +132,31 @@ ADC_vect:
 
 store:
     STORE_SAMPLE
+kick:                                      /* a second byte if the ring has one: wait for the UART */
+    lds  r30, tx_tail                      /* (busy at most 88 cycles, 2 Mbaud, since the first) */
+    lds  r31, tx_tail+1
+    lds  r24, tx_head
+    cp   r30, r24
+    lds  r24, tx_head+1
+    cpc  r31, r24
+    breq done
+9:  lds  r24, UCSR0A
+    sbrc r24, UDRE0
+    rjmp 10f
+    in   r24, _SFR_IO_ADDR(TCNT0)
+    sub  r24, r25
+    cpi  r24, KICK_WAIT_MAX
+    brlo 9b
+    rjmp done
+10: adiw r30, 1
+    sts  tx_tail+1, r31
+    sts  tx_tail, r30
+    sbiw r30, 1
+    andi r31, hi8(TX_RING - 1)
+    subi r30, lo8(-(tx_ring))
+    sbci r31, hi8(-(tx_ring))
+    ld   r24, Z
+    sts  UDR0, r24
 done:
     pop  r31
     pop  r30
@@ -207,4 +256,4 @@ wrap:                                      /* chain another frame? the main loop
     adc  r25, r31
     sts  tx_reserved+1, r25
     sts  tx_reserved, r24
-    rjmp done
+    rjmp kick

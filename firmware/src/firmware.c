@@ -340,10 +340,8 @@ static void service_frames(void)
             o[2] = samples[0][t2];
             o[3] = samples[0][t3];
             o[4] = pack10_group_hi(samples[1][t], samples[1][t1], samples[1][t2], samples[1][t3]);
-            for (uint8_t i = 0; i < 5; i++) {
+            for (uint8_t i = 0; i < 5; i++)
                 c = crc16_update(c, o[i]);
-                tx_kick();  /* the bytes of earlier groups, as soon as the UART is free */
-            }
             w += 5;
             t = (uint8_t)(t + 4);
             n -= 4;

@@ -50,6 +50,10 @@ class DistanceField:
         nx, ny, nz = self.values.shape
         self._flat = self.values.ravel()
         self._sx, self._sy = ny * nz, nz                    # strides of the flat grid
+        # Each node with its +z neighbour as one complex64, so one gather fetches both z corners.
+        self._zpairs = np.empty(self._flat.size, np.complex64)
+        self._zpairs.real = self._flat
+        self._zpairs.imag = np.append(self._flat[1:], np.float32(0.0))
         self._hi = np.array([nx - 1, ny - 1, nz - 1], np.float32)[:, None] - np.float32(1e-3)
 
     def to_index(self, points: np.ndarray) -> np.ndarray:
@@ -60,8 +64,8 @@ class DistanceField:
     def trilinear(self, g: np.ndarray) -> np.ndarray:
         """Distance at (3, P) grid coordinates, trilinear; points beyond the grid read its border.
 
-        Hand-written with ``np.take`` on the flat grid: measured ~1.7x faster than
-        ``scipy.ndimage.map_coordinates(order=1)`` here (docs/pose.md).
+        Hand-written with ``np.take`` on the flat grid (of z pairs, halving the gathers): measured
+        ~1.7x faster than ``scipy.ndimage.map_coordinates(order=1)`` here (docs/pose.md).
         """
         g = np.clip(g, np.float32(0.0), self._hi)
         cell = np.floor(g)
@@ -70,13 +74,13 @@ class DistanceField:
         base = i[0] * self._sx
         base += i[1] * self._sy
         base += i[2]
-        flat, sx, sy = self._flat, self._sx, self._sy
+        pairs, sx, sy = self._zpairs, self._sx, self._sy
         out = []
         for b in (base, base + sx):                          # the two x faces of the cell
-            c0, c1 = np.take(flat, b), np.take(flat, b + 1)
-            a0 = c0 + fz * (c1 - c0)
-            c0, c1 = np.take(flat, b + sy), np.take(flat, b + sy + 1)
-            a1 = c0 + fz * (c1 - c0)
+            c = np.take(pairs, b)
+            a0 = c.real + fz * (c.imag - c.real)
+            c = np.take(pairs, b + sy)
+            a1 = c.real + fz * (c.imag - c.real)
             out.append(a0 + fy * (a1 - a0))
         return out[0] + fx * (out[1] - out[0])
 

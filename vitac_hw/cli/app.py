@@ -41,6 +41,7 @@ def _root(
 from vitac_hw.cli import board_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import calibrate_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import fab_cmds  # noqa: E402,F401,I001
+from vitac_hw.cli import firmware_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import policy_cmds  # noqa: E402,F401,I001
 from vitac_hw.cli import pose_cmds  # noqa: E402,F401
 from vitac_hw.cli import stream_cmds  # noqa: E402,F401

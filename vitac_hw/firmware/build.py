@@ -1,0 +1,94 @@
+"""Build the firmware (avr-gcc via the firmware Makefile) and the simavr board harness.
+
+Why a wrapper: tests, the bench and `vitac-hw firmware build` all need the ELF for a given
+baud rate or bug-model flag, plus the flash/RAM report that the Makefile prints and enforces.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from vitac_hw.errors import UserError
+
+FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
+BAUDS = (1_000_000, 2_000_000)
+FLASH_LIMIT = 30 * 1024   # 32 KiB minus the Nano's 2 KiB bootloader
+RAM_LIMIT = 1792          # 2 KiB minus 256 bytes kept for the stack
+BUG_MODELS = ("BUG_EARLY_MUX", "BUG_LATE_READ", "BUG_WRONG_LINE", "BUG_WRONG_CHANNEL")
+
+
+@dataclass(frozen=True)
+class Firmware:
+    """A built firmware: its ELF and HEX, and how much of the chip it uses."""
+
+    elf: Path
+    hex: Path
+    baud: int
+    flash_bytes: int
+    ram_bytes: int
+    defines: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict:
+        return {"elf": str(self.elf), "hex": str(self.hex), "baud": self.baud, "flash_bytes": self.flash_bytes,
+                "flash_limit": FLASH_LIMIT, "ram_bytes": self.ram_bytes, "ram_limit": RAM_LIMIT,
+                "defines": list(self.defines)}
+
+
+def _need(tool: str) -> str:
+    path = shutil.which(tool)
+    if path is None:
+        raise UserError(f"{tool} not found on PATH; install the AVR toolchain (scripts/setup.sh)")
+    return path
+
+
+def _make(args: list[str]) -> str:
+    _need("make")
+    proc = subprocess.run(["make", "-C", str(FIRMWARE_DIR), *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+        raise UserError(f"firmware build failed: {' | '.join(tail)}")
+    return proc.stdout
+
+
+def build_firmware(baud: int = 2_000_000, defines: tuple[str, ...] = (), build_dir: Path | None = None) -> Firmware:
+    """Build the ELF and HEX for one baud rate (and optional bug-model defines, for the tests)."""
+    if baud not in BAUDS:
+        raise UserError(f"baud {baud} is not supported; use one of {', '.join(map(str, BAUDS))}")
+    for d in defines:
+        if d not in BUG_MODELS:
+            raise UserError(f"unknown firmware define {d!r}; known: {', '.join(BUG_MODELS)}")
+    _need("avr-gcc")
+    _need("avr-size")
+    if build_dir is None:
+        build_dir = FIRMWARE_DIR / "build" / (f"baud{baud}" + "".join("-" + d.lower() for d in defines))
+    build_dir = Path(build_dir).resolve()
+    extra = " ".join(f"-D{d}" for d in defines)
+    _make([f"BAUD={baud}", f"BUILD={build_dir}", f"CFLAGS_EXTRA={extra}"])
+    elf = build_dir / "vitac_hw.elf"
+    if not elf.exists():
+        raise UserError(f"firmware build produced no {elf}")
+    flash, ram = measure_size(elf)
+    return Firmware(elf, elf.with_suffix(".hex"), baud, flash, ram, tuple(defines))
+
+
+def measure_size(elf: Path) -> tuple[int, int]:
+    """Flash (.text + .data) and RAM (.data + .bss + .noinit) bytes of an ELF, read back with avr-size."""
+    out = subprocess.run([_need("avr-size"), "-A", str(elf)], capture_output=True, text=True, check=True).stdout
+    sizes = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sizes[parts[0]] = int(parts[1])
+    flash = sizes.get(".text", 0) + sizes.get(".data", 0)
+    ram = sizes.get(".data", 0) + sizes.get(".bss", 0) + sizes.get(".noinit", 0)
+    return flash, ram
+
+
+def build_harness() -> Path:
+    """Build the simavr board harness (firmware/sim/vitac_board.c, linked with libsimavr)."""
+    _need("cc")
+    _make(["sim"])
+    return FIRMWARE_DIR / "build" / "sim" / "vitac_board"

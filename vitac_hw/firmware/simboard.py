@@ -1,0 +1,71 @@
+"""Run the real firmware on the simavr board (firmware/sim/vitac_board) and collect what it sent.
+
+The harness takes voltage maps v = V/Vcc (float64, one map per frame, [driven line, mux
+channel]) and a schedule of host bytes, runs for a given simulated time, and writes the UART
+bytes plus a JSON summary (frame start cycles, fault counters). See firmware/sim/vitac_board.c
+for how the board state at the sample-and-hold instant picks the voltage.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vitac_hw.errors import UserError
+from vitac_hw.firmware.build import build_harness
+
+F_CPU = 16_000_000
+BOOT_US = 2000  # the firmware clears RAM and sets up the UART in about 1 ms; send nothing earlier
+
+
+@dataclass
+class SimRun:
+    """What the board sent, with the harness's own account of the run."""
+
+    tx: bytes
+    summary: dict
+
+    @property
+    def frame_start_s(self) -> np.ndarray:
+        """Simulated time (s) of each frame's first conversion start, as the harness saw it."""
+        return np.asarray(self.summary["frame_start_cycles"], dtype=np.float64) / F_CPU
+
+    @property
+    def faults(self) -> dict:
+        return {k: self.summary[k] for k in ("unsettled", "multi_line")}
+
+
+def run_board(elf: Path, duration_s: float, maps: np.ndarray | None = None,
+              host: list[tuple[float, bytes]] | None = None, settle_ns: float = 4000,
+              harness: Path | None = None) -> SimRun:
+    """Run ``elf`` for ``duration_s`` simulated seconds.
+
+    ``maps``: (n, 16, 16) voltages v = V/Vcc in [0, 1], used for frame k % n.
+    ``host``: (time_s, bytes) pairs sent to the board's UART at those simulated times.
+    """
+    harness = harness or build_harness()
+    with tempfile.TemporaryDirectory(prefix="vitac-sim-") as tmp:
+        tmpd = Path(tmp)
+        args = [str(harness), "--elf", str(elf), "--ms", repr(duration_s * 1e3), "--tx", str(tmpd / "tx.bin"),
+                "--summary", str(tmpd / "summary.json"), "--settle-ns", repr(float(settle_ns))]
+        if maps is not None:
+            m = np.asarray(maps, dtype="<f8")
+            if m.ndim != 3 or m.shape[1:] != (16, 16):
+                raise UserError(f"maps must have shape (n, 16, 16), got {m.shape}")
+            if not np.all(np.isfinite(m)) or m.min() < 0 or m.max() > 1:
+                raise UserError("maps must hold voltages V/Vcc in [0, 1]")
+            m.tofile(tmpd / "maps.f64")
+            args += ["--maps", str(tmpd / "maps.f64")]
+        if host:
+            lines = [f"{max(t * 1e6, BOOT_US):.3f} {bytes(b).hex()}" for t, b in sorted(host, key=lambda x: x[0])]
+            (tmpd / "rx.txt").write_text("\n".join(lines) + "\n")
+            args += ["--rx", str(tmpd / "rx.txt")]
+        proc = subprocess.run(args, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise UserError(f"simulated board failed: {proc.stderr.strip().splitlines()[-1:] or proc.returncode}")
+        return SimRun((tmpd / "tx.bin").read_bytes(), json.loads((tmpd / "summary.json").read_text()))

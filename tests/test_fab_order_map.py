@@ -75,15 +75,19 @@ def test_map_marks_unit_zero_and_pin_one_per_connector(tmp_path):
     assert int(by_rc[(0, 0)]["index"]) == 0 and int(by_rc[(11, 31)]["index"]) == 12 * 32 - 1
     cons = {c["name"]: c for c in doc["connectors"]}
     assert sorted(cons) == ["C1", "C2", "R1", "R2"]
-    # each board's pin 1 sits nearer the first line it carries than the last one
+    # Threads reach their pins without crossing: pin 1 sits nearer the thread on the lowest-numbered pad pin
+    # (per the unit table's row_pin/col_pin) than the thread on the highest one.
     for c in doc["connectors"]:
         board = [u for u in units if int(u["board"]) == c["board"]]
         key = "row" if c["kind"] == "rows" else "col"
         axis = "x_mm" if c["kind"] == "rows" else "y_mm"
-        first = np.mean([u[axis] for u in board if int(u[key]) == c["first_line"]])
-        last = np.mean([u[axis] for u in board if int(u[key]) == c["last_line"]])
+        pin_of = {int(u[key]): int(u[f"{key}_pin"]) for u in board}
+        lo, hi = min(pin_of, key=pin_of.get), max(pin_of, key=pin_of.get)
+        near = np.mean([u[axis] for u in board if int(u[key]) == lo])
+        far = np.mean([u[axis] for u in board if int(u[key]) == hi])
         pin1 = c["pin1_x_mm"] if c["kind"] == "rows" else c["pin1_y_mm"]
-        assert abs(pin1 - first) < abs(pin1 - last)
+        assert abs(pin1 - near) < abs(pin1 - far), c["name"]
+        assert c["pin1_line"] == (f"{key} {lo}" if pin_of[lo] == 1 else "not connected")
     # two boards: every unit belongs to exactly one, and each board's frame is at most 16 x 16
     for b in (1, 2):
         mine = [u for u in units if int(u["board"]) == b]

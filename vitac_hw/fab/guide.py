@@ -15,9 +15,11 @@ from pathlib import Path
 
 import markdown
 
+from vitac_hw.board.pinmap import PadConnector, load_connectors
 from vitac_hw.fab import board_parts, bom, checks, finger, order_map, templates
+from vitac_hw.fab.cable import CABLE
 from vitac_hw.fab.checks import fmt_ohm
-from vitac_hw.fab.layout import film_polygon, tails, velostat_box
+from vitac_hw.fab.layout import Tail, film_polygon, tails, velostat_box
 from vitac_hw.pad.design import PadDesign
 
 STEPS = ("finger", "templates", "order map", "board", "bom", "pages")
@@ -68,6 +70,7 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
                 progress: Callable[[str], None] | None = None) -> GuideResult:
     """Write the complete guide for design ``d`` into ``out_dir``; ``progress`` is called once per step."""
     tick = progress or (lambda step: None)
+    connectors = load_connectors()   # the board's pad-connector pins: the pad's pin order follows from them
     out_dir.mkdir(parents=True, exist_ok=True)
     res = GuideResult(out_dir)
     fing, paths = finger.write_finger(d, out_dir)   # first: it checks the finger file and the pad placement
@@ -75,7 +78,7 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
     tick("finger")
     res.files += templates.write_templates(d, out_dir / "templates")
     tick("templates")
-    res.files += order_map.write_order_map(d, out_dir)
+    res.files += order_map.write_order_map(d, out_dir, connectors)
     tick("order map")
     board, src = bom.board_summary(kicad_dir, out_dir / "board")
     if board is None:
@@ -97,7 +100,7 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
     if d.readout.boards > 1:
         res.warnings.append(f"{d.name} is read by {d.readout.boards} boards ({d.readout.split} split); "
                             "each board streams its own section")
-    pad_md = pad_page(d, res.bom, fing)
+    pad_md = pad_page(d, res.bom, fing, connectors)
     board_md = board_page(d, board, src, placements)
     for name, title, text in (("index", f"Build guide: {d.name}", pad_md), ("board", "Reading board", board_md)):
         (out_dir / f"{name}.md").write_text(text, encoding="utf-8")
@@ -108,18 +111,54 @@ def build_guide(d: PadDesign, out_dir: Path, kicad_dir: Path = board_parts.KICAD
     return res
 
 
-def _connector_tables(d: PadDesign) -> str:
+def _kind(t: Tail) -> str:
+    return "row" if t.kind == "rows" else "column"
+
+
+def _two_up(header: list[str], rows: list[list]) -> str:
+    """A long two-column-ish table folded into two side-by-side halves, so it fits a printed page."""
+    half = (len(rows) + 1) // 2
+    blank = [""] * len(header)
+    merged = [a + (rows[half + i] if half + i < len(rows) else blank) for i, a in enumerate(rows[:half])]
+    return _table(header + header, merged)
+
+
+def _pin1_sentence(t: Tail) -> str:
+    line = t.line_at(1)
+    w = t.wiring
+    if line is None:
+        used = min(w.pad_pins)
+        return f"{t.connector} pin 1 is not connected; its nearest used pin, {used}, carries {_kind(t)} " \
+               f"{t.line_at(used)}"
+    return f"{t.connector} pin 1 carries {_kind(t)} {line}"
+
+
+def _connector_tables(ts: list[Tail]) -> str:
+    """Pad pin -> thread -> board pin, per connector: the pin order of the tail, from the board's pin map."""
     out = []
-    for t in tails(d):
-        kind = "row" if t.kind == "rows" else "column"
-        role = "driven (to the 74HC595 side, board connector ROWS)" if t.kind == "rows" else \
-            "sensed (to the CD74HC4067 side, board connector COLS)"
-        out.append(f"**{t.connector}** (board {t.section + 1}, {role}), leaves the film at edge `{t.edge}`:\n")
-        rows = [[pin + 1, f"{kind} {line}"] for pin, line in enumerate(t.lines)]
-        rows += [[pin + 1, "not connected"] for pin in range(len(t.lines), d.connector.pins)]
-        half = (len(rows) + 1) // 2
-        merged = [a + (rows[half + i] if half + i < len(rows) else ["", ""]) for i, a in enumerate(rows[:half])]
-        out.append(_table(["pin", "thread", "pin", "thread"], merged))
+    for t in ts:
+        w = t.wiring
+        role = "driven, from the 74HC595s" if t.kind == "rows" else "sensed, to the CD74HC4067"
+        out.append(f"**{t.connector}** (board {t.section + 1}, {role}; plugs into board connector {w.board.ref} "
+                   f"{w.board.name}) leaves the film at edge `{t.edge}`. {_pin1_sentence(t)}:\n")
+        rows = []
+        for pin in range(1, w.board.pins + 1):
+            line = t.line_at(pin)
+            rows.append([pin, "not connected", ""] if line is None else
+                        [pin, f"{_kind(t)} {line}", f"{w.board.ref} pin {w.board_pins[line - t.lines[0]]}"])
+        out.append(_two_up(["pin", "thread", "board pin"], rows))
+    return "\n".join(out)
+
+
+def _through_cable_tables(ts: list[Tail]) -> str:
+    """The meter check that the cable and the pin order are right: each thread to its board-connector pin."""
+    out = []
+    for t in ts:
+        w = t.wiring
+        out.append(f"**{t.connector} to board {t.section + 1} {w.board.ref} ({w.board.name})**:\n")
+        rows = [[f"{_kind(t)} {line}", f"{w.board.ref} pin {w.board_pins[j]}", w.board_net(j)]
+                for j, line in enumerate(t.lines)]
+        out.append(_two_up(["thread", "beeps on", "board net"], rows))
     return "\n".join(out)
 
 
@@ -150,8 +189,9 @@ def _set_table(b: dict) -> str:
     return _table(["set", "pads + fingers", "boards", "total"], rows)
 
 
-def pad_page(d: PadDesign, b: dict, f: finger.Finger) -> str:
-    """Markdown of the pad build: files, BOM, then the numbered steps."""
+def pad_page(d: PadDesign, b: dict, f: finger.Finger, connectors: dict[str, PadConnector] | None = None) -> str:
+    """Markdown of the pad build: files, BOM, then the numbered steps; connector pins wired by ``connectors``
+    (default: the pin map)."""
     r = checks.resistance_ranges(d)
     light = checks.first_light_counts(d)
     vb = velostat_box(d).bounds
@@ -168,7 +208,7 @@ def pad_page(d: PadDesign, b: dict, f: finger.Finger) -> str:
                           for i, s in enumerate(sections)) +
                       ". Lay the crossing threads across the whole jig, then cut them at the dashed section line "
                       "so the sections do not touch.\n")
-    con = tails(d)
+    con = tails(d, connectors)
     bom_rows = [[x["item"], x["category"], f"{x['quantity']:g} {x['unit']}", f"${x['cost_usd']:.2f}", x["supplier"]]
                 for x in b["lines"]]
     board_line = ("the reading board costs " + _usd(b["board_cost_usd"]) + " in parts and PCB (see the "
@@ -240,12 +280,16 @@ threads horizontally on the jig drawing.
 
 ## 5. Thread alignment and connectors
 
-Cut the threads at the jig, keeping the tails. Route each bundle along its film tail without crossing
-threads, so pin order matches thread order, and fix each thread to its connector pin; secure the joints with
-adhesive (as the paper does). **Pin 1 carries the lowest-numbered thread** of its bundle:
+Cut the threads at the jig, keeping the tails and the threads' free far ends (trim those in step 6). Route
+each bundle along its film tail without crossing threads and fix each thread to the connector pin the table
+gives; secure the joints with adhesive (as the paper does). The pin order is **not** simply thread order: it
+follows from the reading board's connector pins (`kicad/pinmap.toml`, which the board's schematic is checked
+against) through the cable of step 8: {CABLE.description} ({CABLE.rule}). On the board, J2 (COLS) is
+numbered from its far end, so a columns connector carries its highest column on pin 1. Mount each connector so that
+its pin 1 is where the templates and the [order map](order-map.png) mark it: the threads then reach their pins
+without crossing.
 
-{_connector_tables(d)}
-The [order map](order-map.png) shows each connector's pin 1 on the finger.
+{_connector_tables(con)}
 
 ## 6. Continuity and short checks (multimeter)
 
@@ -254,6 +298,14 @@ Measure on the connector pins before plugging the pad in. The ranges are the 5-9
 assembled pad reads the whole resistor network, not one unit.
 
 {_check_table(r)}
+**Through the cable to the board.** Before trimming the threads' free far ends, connect the pad to its
+(unpowered) reading board with the cable of step 8, the Nano out of its socket. Put one meter probe on a
+thread's far end and the other on the board-connector pin below: it must beep
+({_range(r, "thread_end_to_end_ohm")} plus the cable), and the neighbouring pins must read open. A thread that
+beeps on the mirrored pin (pin N+1-P) means the cable reverses its pins (type B): replace it with a type A
+cable, do not renumber the threads. Then trim the far ends flush with the film edge.
+
+{_through_cable_tables(con)}
 For reference, one unit alone is {fmt_ohm(r['unit_unloaded_alone_ohm'][0])} - {fmt_ohm(r['unit_unloaded_alone_ohm'][1])}
 unloaded (1/g_leak) and {fmt_ohm(r['unit_1n_alone_ohm'][0])} - {fmt_ohm(r['unit_1n_alone_ohm'][1])} at 1 N; the sneak
 paths through the other {nr * nc - 1} units of its section put the meter reading lower.
@@ -274,9 +326,9 @@ y = {corner['y_mm']:.2f} mm (row 0 toward the finger base, as on the order map) 
 
 ## 8. First light
 
-Connect each rows connector to the board's ROWS connector and each columns connector to COLS with a same-side
-(type A) FFC, so pin 1 meets pin 1 ({', '.join(f'{t.connector} to board {t.section + 1}' for t in con)}).
-Then:
+Connect each rows connector to the board's ROWS connector (J1) and each columns connector to COLS (J2) with
+{CABLE.description}: {CABLE.rule}, which is what the pin tables of step 5 assume
+({', '.join(f'{t.connector} to board {t.section + 1} {t.wiring.board.ref}' for t in con)}). Then:
 
     vitac-hw info --port /dev/ttyUSB0
     vitac-hw view --port /dev/ttyUSB0
@@ -285,8 +337,9 @@ An idle pad streams about {light['idle_counts'][0]:.0f}-{light['idle_counts'][1]
 (plus the ADC offset); a 1 N press on one unit reads about
 {light['pressed_1n_counts'][0]:.0f}-{light['pressed_1n_counts'][1]:.0f} of {light['full_scale']}.
 Press the corner at unit (0, 0): cell 0 must light.
-If a mirrored corner lights instead, a cable is reversed (pin 1 on pin {d.connector.pins}) or the pad is
-mounted flipped. Try the whole flow without hardware on a simulated board: `vitac-hw view --port sim://pad1`.
+If a mirrored corner lights instead, a cable reverses its pins (type B: pin 1 on pin {d.connector.pins}; the
+step 6 check through the cable shows it) or the pad is mounted flipped. Try the whole flow without hardware
+on a simulated board: `vitac-hw view --port sim://pad1`.
 
 ## 9. Dead lines
 

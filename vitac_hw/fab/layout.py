@@ -7,6 +7,10 @@ at v_c and runs along u; unit (r, c) is where they cross. Column threads leave t
 two boards along ``cols`` sends the second section's row threads out of the opposite edge (v+); split
 along ``rows``, the second section's column threads leave at u+.
 
+Which pad-connector pin carries which thread comes from ``vitac_hw.fab.cable`` (the board's pin map
+through the cable); the connector's pins are laid out so that, running along the tail, threads reach
+their pins without crossing: pin 1 is at the end of the bundle nearest the thread it carries.
+
 Why a module of its own: templates, the order map and the instructions must agree on these positions
 to the tenth of a millimetre, so they all read them from here.
 """
@@ -19,6 +23,8 @@ import numpy as np
 from shapely.geometry import Polygon, box
 from shapely.ops import unary_union
 
+from vitac_hw.board.pinmap import PadConnector, load_connectors
+from vitac_hw.fab.cable import TailWiring, tail_wiring
 from vitac_hw.pad.design import AXES, PadDesign
 
 CONNECTOR_END_MARGIN_MM = 1.0   # film beyond the outermost connector pin at the tail end
@@ -26,15 +32,25 @@ CONNECTOR_END_MARGIN_MM = 1.0   # film beyond the outermost connector pin at the
 
 @dataclass(frozen=True)
 class Tail:
-    """One thread bundle leaving the film to a connector; pin 1 carries ``lines[0]``."""
+    """One thread bundle leaving the film to a connector; thread ``lines[j]`` is on pad pin ``wiring.pad_pins[j]``."""
 
     section: int          # 0-based board index
     kind: str             # "rows" (driven) or "cols" (sensed)
     edge: str             # "u-", "u+", "v-" or "v+": the film edge it leaves from
-    lines: range          # global thread indices in pin order
+    lines: range          # global thread indices of the bundle, ascending (section line j = lines[j])
     connector: str        # reference printed in the guide: R1, C1, R2, C2 ...
     polygon: Polygon      # trapezoid from the film edge to the connector, in (u, v)
     pin_uv: np.ndarray    # (pins, 2) position of every connector pin at the tail end, pin 1 first
+    wiring: TailWiring    # pad pin, board pin and board net of each section line
+
+    def pin_of(self, line: int) -> int:
+        """Pad-connector pin of global thread ``line``."""
+        return self.wiring.pad_pins[self.lines.index(line)]
+
+    def line_at(self, pin: int) -> int | None:
+        """Global thread on pad-connector pin ``pin``, None if the pin is not connected."""
+        pads = self.wiring.pad_pins
+        return self.lines[pads.index(pin)] if pin in pads else None
 
     @property
     def pin1_uv(self) -> tuple[float, float]:
@@ -70,7 +86,8 @@ def outline_box(d: PadDesign) -> Polygon:
     return active_box(d, d.margin_mm)
 
 
-def _tail(d: PadDesign, section: int, kind: str, edge: str, lines: range) -> Tail:
+def _tail(d: PadDesign, section: int, kind: str, edge: str, lines: range,
+          connectors: dict[str, PadConnector]) -> Tail:
     """Trapezoid from the bundle's width at the film edge to the connector's width at the tail end."""
     p = d.pitch_mm
     across = row_positions(d) if kind == "rows" else col_positions(d)
@@ -84,7 +101,10 @@ def _tail(d: PadDesign, section: int, kind: str, edge: str, lines: range) -> Tai
     end = start + sign * d.tail_length_mm
     # (along-edge coordinate, out-of-edge coordinate) corners, then mapped to (u, v)
     corners = [(lo, start), (hi, start), (mid + half_end, end), (mid - half_end, end)]
-    pin_across = mid + (np.arange(pins) - (pins - 1) / 2) * d.connector.pitch_mm
+    wiring = tail_wiring(kind, len(lines), pins, connectors)
+    # pins run the same way as the threads they carry: pin 1 at the high end if pins count down with lines
+    step = -1.0 if wiring.pad_pins[-1] < wiring.pad_pins[0] else 1.0
+    pin_across = mid + step * (np.arange(pins) - (pins - 1) / 2) * d.connector.pitch_mm
     pin_out = np.full(pins, end - sign * CONNECTOR_END_MARGIN_MM)
     if edge[0] == "v":      # bundle of row threads: along-edge axis is u
         poly = Polygon(corners)
@@ -93,19 +113,20 @@ def _tail(d: PadDesign, section: int, kind: str, edge: str, lines: range) -> Tai
         poly = Polygon([(b, a) for a, b in corners])
         pin_uv = np.column_stack([pin_out, pin_across])
     name = f"{'R' if kind == 'rows' else 'C'}{section + 1}"
-    return Tail(section, kind, edge, lines, name, poly, pin_uv)
+    return Tail(section, kind, edge, lines, name, poly, pin_uv, wiring)
 
 
-def tails(d: PadDesign) -> list[Tail]:
-    """Every tail, section by section, rows connector first."""
+def tails(d: PadDesign, connectors: dict[str, PadConnector] | None = None) -> list[Tail]:
+    """Every tail, section by section, rows connector first; pins wired by ``connectors`` (default: the pin map)."""
     out = []
     split = d.readout.split
+    connectors = connectors or load_connectors()
     for i, (rows, cols) in enumerate(d.sections()):
         second = i > 0
         row_edge = "v+" if (second and split == "cols") else "v-"
         col_edge = "u+" if (second and split == "rows") else "u-"
-        out.append(_tail(d, i, "rows", row_edge, rows))
-        out.append(_tail(d, i, "cols", col_edge, cols))
+        out.append(_tail(d, i, "rows", row_edge, rows, connectors))
+        out.append(_tail(d, i, "cols", col_edge, cols, connectors))
     return out
 
 

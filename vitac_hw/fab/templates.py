@@ -116,9 +116,11 @@ def _tail_labels(page: _Page, d: PadDesign) -> None:
         nu, nv = _OUTWARD[t.edge]
         pu, pv = t.pin1_uv
         page.line([(pu, pv), (pu + 2.5 * nu, pv + 2.5 * nv)], layer="note")
-        page.text(pu + 4.5 * nu, pv + 4.5 * nv - 0.7, "pin 1", size_mm=1.8)
-        cu, cv = t.pin_uv.mean(axis=0)
         kind = "row" if t.kind == "rows" else "col"
+        line = t.line_at(1)
+        page.text(pu + 4.5 * nu, pv + 4.5 * nv - 0.7, "pin 1" + ("" if line is None else f" = {kind} {line}"),
+                  size_mm=1.8)
+        cu, cv = t.pin_uv.mean(axis=0)
         page.text(cu + 9.0 * nu, cv + 9.0 * nv - 0.7, f"{t.connector}: {kind}s {t.lines[0]}-{t.lines[-1]}",
                   size_mm=2.2)
 

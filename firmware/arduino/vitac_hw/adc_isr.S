@@ -1,0 +1,259 @@
+/* ADC conversion-complete interrupt: the timing-critical half of the scan.
+ *
+ * Free-running, this fires as conversion j+1 starts, with the board already switched to the
+ * unit of conversion j+1 (by the previous interrupt). It waits until that conversion's
+ * sample-and-hold has passed (sh_wait cycles of Timer0 after entry: 1.5 ADC clocks), switches
+ * the board to the unit of conversion j+2 (next channel; or next line; or, at the end of a
+ * frame, line 0 again if the main loop granted chain_ok (streaming goes on and the transmit
+ * ring has room for one more frame), else it turns auto-trigger off so
+ * conversion j+1 ends the run), and only then stores result j, which stays valid until
+ * conversion j+1 completes. A chained frame's start time and reserved bytes are noted last.
+ *
+ * Assembly because the C version saved 19 registers and switched too late behind the UART
+ * interrupt: at 1 MHz ADC clock a conversion is 208 CPU cycles, shared with the UART interrupt
+ * and the packing in the main loop. */
+#include <avr/io.h>
+#include "pins.h"
+
+#define ADC_IDLE 0
+#define ADC_RUNNING 1
+#define ADC_LAST 2
+#define TX_RING 512
+/* cycles since entry after which the second UART byte is given up (so the ISR stays well
+ * inside a fast-mode conversion: 208 cycles) */
+#define KICK_WAIT_MAX 130
+
+/* r30 := MUX_SEL_PORT with the select bits replaced by channel r30 (clobbers r31) */
+.macro MUX_VALUE
+#ifdef BUG_WRONG_CHANNEL
+    ldi  r31, 1                            /* bug model: S0 inverted */
+    eor  r30, r31
+#endif
+    .rept MUX_SHIFT
+    lsl  r30
+    .endr
+    in   r31, _SFR_IO_ADDR(MUX_SEL_PORT)
+    andi r31, lo8(~MUX_MASK)
+    or   r30, r31
+.endm
+
+/* spin until Timer0 has advanced sh_wait ticks past t0 (r25); clobbers r24, r23 */
+.macro WAIT_SH
+#ifndef BUG_EARLY_MUX
+    lds  r23, sh_wait
+1:  in   r24, _SFR_IO_ADDR(TCNT0)
+    sub  r24, r25
+    cp   r24, r23
+    brlo 1b
+#endif
+.endm
+
+.macro CLOCK
+    sbi  _SFR_IO_ADDR(SR_CLOCK_PORT), SR_CLOCK_BIT
+    cbi  _SFR_IO_ADDR(SR_CLOCK_PORT), SR_CLOCK_BIT
+.endm
+
+.macro LATCH
+    sbi  _SFR_IO_ADDR(SR_LATCH_PORT), SR_LATCH_BIT  /* rising edge copies the chain to the outputs */
+    cbi  _SFR_IO_ADDR(SR_LATCH_PORT), SR_LATCH_BIT
+.endm
+
+/* store result j (ADCL first: simavr, like the chip, freezes the pair on that read) */
+.macro STORE_SAMPLE
+#ifdef BUG_LATE_READ
+    /* Bug model: read the result only after the next conversion has completed. */
+    ldi  r23, 250
+2:  in   r24, _SFR_IO_ADDR(TCNT0)
+    sub  r24, r25
+    cp   r24, r23
+    brlo 2b
+#endif
+    lds  r24, ADCL
+    lds  r30, sample_head
+    ldi  r31, 0
+    subi r30, lo8(-(samples))
+    sbci r31, hi8(-(samples))
+    st   Z, r24
+    lds  r24, ADCH
+    inc  r31                               /* samples[1]: the high bytes, 256 further */
+    st   Z, r24
+    lds  r24, sample_head
+    inc  r24
+    sts  sample_head, r24
+.endm
+
+    .section .text.adc_isr, "ax", @progbits
+    .global ADC_vect
+ADC_vect:
+    push r24
+    in   r24, _SFR_IO_ADDR(SREG)
+    push r24
+    push r25
+    in   r25, _SFR_IO_ADDR(TCNT0)          /* t0 */
+    push r23
+    push r30
+    push r31
+    /* hand the UART its next byte if it is free (the S/H wait has time for it) */
+    lds  r24, UCSR0A
+    sbrs r24, UDRE0
+    rjmp 8f
+    lds  r30, tx_tail
+    lds  r31, tx_tail+1
+    lds  r24, tx_head
+    cp   r30, r24
+    lds  r24, tx_head+1
+    cpc  r31, r24
+    breq 8f
+    adiw r30, 1
+    sts  tx_tail+1, r31
+    sts  tx_tail, r30
+    sbiw r30, 1
+    andi r31, hi8(TX_RING - 1)
+    subi r30, lo8(-(tx_ring))
+    sbci r31, hi8(-(tx_ring))
+    ld   r24, Z
+    sts  UDR0, r24
+8:
+    lds  r24, adc_state
+    cpi  r24, ADC_RUNNING
+    breq 5f
+    rjmp not_running
+5:
+    lds  r30, cur_c
+    inc  r30
+    lds  r31, n_cols
+    cp   r30, r31
+    brlo 6f
+    rjmp line_end
+6:  sts  cur_c, r30                        /* same line, next channel */
+    MUX_VALUE
+    WAIT_SH
+    out  _SFR_IO_ADDR(MUX_SEL_PORT), r30
+
+store:
+    STORE_SAMPLE
+kick:                                      /* a second byte if the ring has one: wait for the UART */
+    lds  r30, tx_tail                      /* (busy at most 88 cycles, 2 Mbaud, since the first) */
+    lds  r31, tx_tail+1
+    lds  r24, tx_head
+    cp   r30, r24
+    lds  r24, tx_head+1
+    cpc  r31, r24
+    breq done
+9:  lds  r24, UCSR0A
+    sbrc r24, UDRE0
+    rjmp 10f
+    in   r24, _SFR_IO_ADDR(TCNT0)
+    sub  r24, r25
+    cpi  r24, KICK_WAIT_MAX
+    brlo 9b
+    rjmp done
+10: adiw r30, 1
+    sts  tx_tail+1, r31
+    sts  tx_tail, r30
+    sbiw r30, 1
+    andi r31, hi8(TX_RING - 1)
+    subi r30, lo8(-(tx_ring))
+    sbci r31, hi8(-(tx_ring))
+    ld   r24, Z
+    sts  UDR0, r24
+done:
+    pop  r31
+    pop  r30
+    pop  r23
+    pop  r25
+    pop  r24
+    out  _SFR_IO_ADDR(SREG), r24
+    pop  r24
+    reti
+
+not_running:
+    cpi  r24, ADC_LAST
+    breq 7f
+    rjmp done
+7:  ldi  r24, ADC_IDLE                     /* the run's last result (idle: a left-over flag) */
+    sts  adc_state, r24
+    rjmp store
+
+line_end:
+    clr  r30
+    sts  cur_c, r30
+    lds  r30, cur_r
+    inc  r30
+    lds  r31, n_rows
+    cp   r30, r31
+    brsh wrap
+    sts  cur_r, r30                        /* next line: one clock moves the chain's one */
+    clr  r30
+    MUX_VALUE
+    WAIT_SH
+#ifdef BUG_WRONG_LINE
+    LATCH                                  /* bug model: latch before the clock, outputs lag a line */
+    CLOCK
+#else
+    CLOCK
+    LATCH
+#endif
+    out  _SFR_IO_ADDR(MUX_SEL_PORT), r30
+    rjmp store
+
+stop_run:
+    lds  r24, adcsra_run                   /* auto-trigger off: the conversion in progress ends the run */
+    sts  ADCSRA, r24
+    ldi  r24, ADC_LAST
+    sts  adc_state, r24
+    rjmp store
+
+wrap:                                      /* chain another frame? the main loop decides (chain_ok) */
+    lds  r24, chain_ok
+    tst  r24
+    breq stop_run
+    clr  r24
+    sts  chain_ok, r24
+    sts  cur_r, r24
+    clr  r30
+    MUX_VALUE
+    WAIT_SH
+    lds  r24, wrap_clocks                  /* push the old one out of the chain, a 1 in at QA */
+3:  dec  r24
+    breq 4f
+    CLOCK
+    rjmp 3b
+4:
+#ifdef BUG_WRONG_LINE
+    LATCH
+#endif
+    sbi  _SFR_IO_ADDR(SR_DATA_PORT), SR_DATA_BIT
+    CLOCK
+    cbi  _SFR_IO_ADDR(SR_DATA_PORT), SR_DATA_BIT
+#ifndef BUG_WRONG_LINE
+    LATCH
+#endif
+    out  _SFR_IO_ADDR(MUX_SEL_PORT), r30
+    STORE_SAMPLE
+    lds  r24, TCNT1L                       /* the new frame starts with the next conversion */
+    lds  r25, TCNT1H
+    lds  r23, conv_ticks
+    add  r24, r23
+    ldi  r23, 0
+    adc  r25, r23
+    lds  r30, frames_begun
+    mov  r23, r30
+    andi r30, 3
+    lsl  r30
+    ldi  r31, 0
+    subi r30, lo8(-(frame_t1))
+    sbci r31, hi8(-(frame_t1))
+    st   Z, r24
+    std  Z+1, r25
+    inc  r23
+    sts  frames_begun, r23
+    lds  r24, tx_reserved                  /* its bytes are now promised to the ring */
+    lds  r25, tx_reserved+1
+    lds  r30, frame_bytes
+    lds  r31, frame_bytes+1
+    add  r24, r30
+    adc  r25, r31
+    sts  tx_reserved+1, r25
+    sts  tx_reserved, r24
+    rjmp kick

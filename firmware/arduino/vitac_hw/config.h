@@ -1,0 +1,28 @@
+/* Build options of the firmware. The Makefile passes them with -D; the Arduino IDE, which
+ * cannot, gets the defaults below. */
+#ifndef VITAC_CONFIG_H
+#define VITAC_CONFIG_H
+
+#ifndef F_CPU
+#define F_CPU 16000000UL
+#endif
+
+/* UART rate: 2000000 or 1000000 (both exact at 16 MHz with U2X: UBRR 0 and 1). */
+#ifndef BAUD
+#define BAUD 2000000UL
+#endif
+
+#if (F_CPU % (8UL * BAUD)) != 0
+#error "BAUD must divide F_CPU/8 exactly (2000000, 1000000 or 500000 at 16 MHz)"
+#endif
+#define UBRR_VALUE (F_CPU / (8UL * BAUD) - 1)
+
+#define FW_MAJOR 1
+#define FW_MINOR 0
+#define FW_PATCH 0
+
+/* Time the sense node needs to follow a line or channel switch before a conversion that the
+ * firmware starts itself (the first of a run); later conversions get a whole conversion. */
+#define SETTLE_US 5
+
+#endif

@@ -1,0 +1,607 @@
+/* vitac-hw reading-board firmware: ATmega328P (Arduino Nano) scanning a 16 x 16 piezoresistive
+ * pad through two 74HC595 (driven lines) and a CD74HC4067 (sensed lines), streaming protocol v1.
+ *
+ * Timing design (see docs/firmware.md):
+ * - the ADC free-runs, so conversions follow each other with no gap, frame after frame;
+ * - the ADC interrupt for conversion j fires as conversion j+1 starts; it stores result j,
+ *   waits until the sample-and-hold of j+1 has passed (1.5 ADC clocks), then switches the board
+ *   to the unit of conversion j+2, which then settles for almost a whole conversion;
+ * - the main loop packs samples into a 512-byte transmit ring (with the CRC) and the UART's
+ *   data-register-empty interrupt drains it, so transmission overlaps the conversions;
+ * - the frame size depends only on the geometry, so the frame rate never depends on the readings.
+ */
+#include <avr/eeprom.h>
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/wdt.h>
+#include <string.h>
+#include <util/delay.h>
+
+#include "config.h"
+#include "crc16.h"
+#include "pack.h"
+#include "pins.h"
+#include "proto.h"
+#include "scan.h"
+
+#define TX_RING 512u
+#define RX_RING 128u
+#define REPLY_RESERVE 48u      /* room kept free at every frame commit for one reply (INFO is 45 bytes) */
+#define SAMPLE_BACKLOG_MAX 128u
+#define ADC_PS_FAST 4          /* ADPS: clk/16 = 1 MHz */
+#define ADC_PS_PRECISE 6       /* ADPS: clk/64 = 250 kHz */
+#define IDENTITY_MAGIC 0x7A1C
+
+typedef struct {
+    uint16_t magic;
+    uint32_t serial;
+    uint8_t pad_id[PAD_ID_SIZE];
+    uint8_t rows, cols;
+} identity_t;
+
+static identity_t EEMEM ee_identity;
+static identity_t identity;
+
+/* Transmit ring: the main loop writes, tx_kick and the ADC interrupt drain (see tx_kick). */
+uint8_t tx_ring[TX_RING];
+volatile uint16_t tx_head;             /* main loop writes, with interrupts off (tx_publish) */
+volatile uint16_t tx_tail;             /* the UART's position: advanced by tx_kick and the ADC interrupt */
+volatile uint16_t tx_reserved;         /* bytes promised to the ring: committed frames and replies */
+uint16_t tx_limit;                     /* the interrupt chains a frame while tx_reserved - tx_tail <= this */
+
+static volatile uint8_t rx_ring[RX_RING];
+static volatile uint8_t rx_head;
+static uint8_t rx_tail;
+
+/* Samples: ADC interrupt writes, main loop packs. */
+/* Samples: ADC interrupt writes, main loop packs. [0] low bytes, [1] high bytes; shared
+ * assembly fast path (adc_isr.S) addresses them with one register. Shared with it, so not static. */
+volatile uint8_t samples[2][256];
+volatile uint8_t sample_head;
+volatile uint8_t sample_tail;
+
+/* Scan state shared with the ADC interrupt. */
+/* Scan state shared with the ADC interrupt (adc_isr.S), hence not static. */
+#define ADC_IDLE 0
+#define ADC_RUNNING 1
+#define ADC_LAST 2                     /* auto-trigger is off: the conversion in progress ends the run */
+volatile uint8_t adc_state;
+uint8_t cur_r, cur_c;                  /* unit the board is switched to (the next sample-and-hold) */
+uint8_t n_rows, n_cols;
+uint8_t wrap_clocks;                   /* shift clocks from the last line back to line 0 */
+uint8_t sh_wait;                       /* Timer0 ticks (CPU cycles) from interrupt entry past the S/H */
+uint8_t adcsra_run;                    /* ADEN | ADIE | prescaler of the current mode */
+uint8_t conv_ticks;                    /* one conversion in Timer1 ticks (0.5 us) */
+static uint8_t may_continue;           /* streaming free-running with nothing to answer */
+volatile uint8_t chain_ok;             /* the main loop's grant to chain one more frame onto the run */
+uint16_t frame_bytes;
+
+volatile uint16_t frame_t1[4];         /* Timer1 at each begun frame's first conversion */
+volatile uint8_t frames_begun;
+static uint8_t frames_written;
+
+static volatile uint32_t t1_overflows;  /* Timer1 (0.5 us ticks) overflows */
+
+/* Protocol state (main loop only). */
+static uint8_t streaming, mode, wdt_flag;
+static uint32_t period_us, next_start_us;
+static uint16_t seq;
+static parser_t parser;
+static command_t pending;
+static uint8_t have_pending;
+
+/* Frame being written. */
+static uint8_t writing;
+static uint16_t left;
+static uint16_t crc;
+static pack10_t pk;
+
+uint8_t reset_cause __attribute__((section(".noinit")));
+
+/* Runs before main: keep the reset cause and stop a watchdog left running across the reset. */
+void early_init(void) __attribute__((naked, used, section(".init3")));
+void early_init(void)
+{
+    reset_cause = MCUSR;
+    MCUSR = 0;
+    wdt_disable();
+}
+
+/* ---- time ---------------------------------------------------------------------------- */
+
+ISR(TIMER1_OVF_vect)
+{
+    t1_overflows++;
+}
+
+/* Microseconds since reset; call with interrupts disabled. */
+static uint32_t now_us_locked(void)
+{
+    uint16_t t = TCNT1;
+    uint32_t ovf = t1_overflows;
+    if ((TIFR1 & _BV(TOV1)) && t < 0x8000)
+        ovf++;
+    return (ovf << 15) | (t >> 1);
+}
+
+static uint32_t now_us(void)
+{
+    uint8_t s = SREG;
+    cli();
+    uint32_t t = now_us_locked();
+    SREG = s;
+    return t;
+}
+
+/* Board time in microseconds of a recent (or imminent) Timer1 reading, within +-16 ms of now. */
+static uint32_t ticks_to_us(uint16_t t1)
+{
+    cli();
+    uint16_t t = TCNT1;
+    uint32_t ovf = t1_overflows;
+    if ((TIFR1 & _BV(TOV1)) && t < 0x8000)
+        ovf++;
+    sei();
+    int16_t d = (int16_t)(t1 - t);
+    if (d < 0 && t1 > t)
+        ovf--;  /* it was before the last overflow */
+    else if (d > 0 && t1 < t)
+        ovf++;  /* it is after the next overflow */
+    return (ovf << 15) | (t1 >> 1);
+}
+
+/* ---- board: shift registers and mux ----------------------------------------------------- */
+
+static inline __attribute__((always_inline)) void shift_line(uint8_t clocks, uint8_t one_last)
+{
+    while (--clocks) {
+        SR_CLOCK_PORT |= _BV(SR_CLOCK_BIT);
+        SR_CLOCK_PORT &= ~_BV(SR_CLOCK_BIT);
+    }
+#ifdef BUG_WRONG_LINE
+    /* Bug model: latch before the last clock, so the outputs lag one line behind. */
+    SR_LATCH_PORT |= _BV(SR_LATCH_BIT);
+    SR_LATCH_PORT &= ~_BV(SR_LATCH_BIT);
+#endif
+    if (one_last)
+        SR_DATA_PORT |= _BV(SR_DATA_BIT);
+    SR_CLOCK_PORT |= _BV(SR_CLOCK_BIT);
+    SR_CLOCK_PORT &= ~_BV(SR_CLOCK_BIT);
+    SR_DATA_PORT &= ~_BV(SR_DATA_BIT);
+#ifndef BUG_WRONG_LINE
+    SR_LATCH_PORT |= _BV(SR_LATCH_BIT);  /* rising edge copies the chain to the outputs */
+    SR_LATCH_PORT &= ~_BV(SR_LATCH_BIT);
+#endif
+}
+
+static inline __attribute__((always_inline)) void select_channel(uint8_t c)
+{
+#ifdef BUG_WRONG_CHANNEL
+    c ^= 1;  /* bug model: S0 inverted */
+#endif
+    MUX_SEL_PORT = (uint8_t)((MUX_SEL_PORT & ~MUX_MASK) | (c << MUX_SHIFT));
+}
+
+static inline __attribute__((always_inline)) uint16_t tx_free(void)
+{
+    return (uint16_t)(TX_RING - (uint16_t)(tx_reserved - tx_tail));
+}
+
+/* Called with interrupts disabled as a frame's first conversion starts. */
+static inline __attribute__((always_inline)) void frame_started(void)
+{
+    frame_t1[frames_begun & 3] = TCNT1;
+    frames_begun = (uint8_t)(frames_begun + 1);
+}
+
+/* Let the ADC interrupt chain one more frame onto the run, if the packing keeps up and the
+ * ring has room for that frame and one reply. Valid until used: only the interrupt (using it)
+ * and reply() (revoking it first) add to tx_reserved. */
+static inline __attribute__((always_inline)) void offer_chain(void)
+{
+    if (chain_ok || !may_continue || (uint8_t)(sample_head - sample_tail) >= SAMPLE_BACKLOG_MAX)
+        return;
+    cli();
+    if ((uint16_t)(tx_reserved - tx_tail) <= tx_limit)
+        chain_ok = 1;
+    sei();
+}
+
+static void stop_chaining(void)
+{
+    may_continue = 0;
+    chain_ok = 0;
+}
+
+/* Start a run of conversions at unit (0, 0); the first frame is committed here. */
+static void start_run(void)
+{
+    shift_line(SCAN_RESET_SHIFTS, 1);
+    select_channel(0);
+    MUX_EN_PORT &= ~_BV(MUX_EN_BIT);
+    _delay_us(SETTLE_US);
+    cli();
+    tx_reserved += frame_bytes;
+    uint8_t single = (uint16_t)n_rows * n_cols == 1;
+    adc_state = single ? ADC_LAST : ADC_RUNNING;
+    frame_started();
+    uint8_t t0 = TCNT0;
+    ADCSRA = (uint8_t)(adcsra_run | _BV(ADSC) | (single ? 0 : _BV(ADATE)));
+    if (!single) {
+        /* The conversion starts on the next ADC clock edge; its S/H is 1.5 clocks later. */
+        uint8_t wait = (uint8_t)(sh_wait + (1u << (adcsra_run & 7)) + 4);
+        while ((uint8_t)(TCNT0 - t0) < wait) {
+        }
+        uint8_t r = 0, c = 0;
+        uint8_t clocks = scan_next(&r, &c, n_rows, n_cols);
+        if (clocks)
+            shift_line(clocks, r == 0);
+        select_channel(c);
+        cur_r = r;
+        cur_c = c;
+    }
+    sei();
+}
+
+/* ---- UART ---------------------------------------------------------------------------- */
+
+ISR(USART_RX_vect)
+{
+    uint8_t b = UDR0;
+    uint8_t h = rx_head;
+    if ((uint8_t)(h - rx_tail) < RX_RING) {  /* else the byte is lost, as on any full UART */
+        rx_ring[h & (RX_RING - 1)] = b;
+        rx_head = (uint8_t)(h + 1);
+    }
+}
+
+/* Transmission overlaps the conversions without a UART interrupt: the ADC interrupt sends one
+ * byte per conversion (adc_isr.S) and the main loop calls tx_kick between and while packing
+ * samples. A data-register-empty interrupt per byte cost about 60 of the 208 cycles of a
+ * fast-mode conversion (simavr's UART has no transmit double buffer, so it asks for every
+ * byte), and being of higher priority it delayed the ADC interrupt past the next
+ * sample-and-hold; see docs/firmware.md. */
+static inline __attribute__((always_inline)) void tx_kick(void)
+{
+    if (!(UCSR0A & _BV(UDRE0)))
+        return;
+    cli();
+    uint16_t t = tx_tail;
+    if (t != tx_head) {
+        UDR0 = tx_ring[t & (TX_RING - 1)];
+        tx_tail = t + 1;
+    }
+    sei();
+}
+
+static inline __attribute__((always_inline)) void tx_publish(uint16_t head)
+{
+    cli();
+    tx_head = head;
+    sei();
+}
+
+static inline void tx_put(uint8_t b)
+{
+    uint16_t h = tx_head;
+    tx_ring[h & (TX_RING - 1)] = b;
+    tx_publish(h + 1);
+}
+
+static inline void tx_put_crc(uint8_t b)
+{
+    tx_put(b);
+    crc = crc16_update(crc, b);
+}
+
+/* ---- frames ------------------------------------------------------------------------- */
+
+static uint8_t frame_flags(void)
+{
+    return (uint8_t)((mode ? FRAME_FLAG_PRECISE : 0) | (wdt_flag ? FRAME_FLAG_WATCHDOG : 0));
+}
+
+/* Turn the samples that have arrived into frame bytes. */
+static void service_frames(void)
+{
+    if (!writing) {
+        if (frames_written == frames_begun)
+            return;
+        uint8_t head[FRAME_HEADER_BYTES];
+        uint32_t us = ticks_to_us(frame_t1[frames_written & 3]);
+        proto_frame_header(head, seq++, us, n_rows, n_cols, frame_flags(),
+                           pack10_size((uint16_t)n_rows * n_cols));
+        crc = 0;
+        tx_put(head[0]);
+        tx_put(head[1]);
+        for (uint8_t i = 2; i < FRAME_HEADER_BYTES; i++)
+            tx_put_crc(head[i]);
+        writing = 1;
+        left = (uint16_t)n_rows * n_cols;
+        pack10_init(&pk);
+    }
+    /* The hot loop, until the frame is complete: locals stay in registers, and the UART gets
+     * its next byte whenever it is free, also while waiting for the next conversion. */
+    uint8_t t = sample_tail;
+    uint16_t w = tx_head, c = crc, n = left;
+    pack10_t p = pk;
+    while (n) {
+        uint8_t whole = p.n == 0 && n >= 4 && (w & (TX_RING - 1)) <= TX_RING - 5;
+        if ((uint8_t)(sample_head - t) < (whole ? 4 : 1)) {
+            tx_kick();
+            continue;
+        }
+        if (whole) {
+            /* a whole group at once: a third of the cycles of four single samples */
+            uint8_t *o = &tx_ring[w & (TX_RING - 1)];
+            uint8_t t1 = (uint8_t)(t + 1), t2 = (uint8_t)(t + 2), t3 = (uint8_t)(t + 3);
+            o[0] = samples[0][t];
+            o[1] = samples[0][t1];
+            o[2] = samples[0][t2];
+            o[3] = samples[0][t3];
+            o[4] = pack10_group_hi(samples[1][t], samples[1][t1], samples[1][t2], samples[1][t3]);
+            for (uint8_t i = 0; i < 5; i++)
+                c = crc16_update(c, o[i]);
+            w += 5;
+            t = (uint8_t)(t + 4);
+            n -= 4;
+        } else {
+            uint8_t hi_byte, lo = samples[0][t];
+            uint8_t group_done = pack10_add(&p, samples[1][t], &hi_byte);
+            tx_ring[w++ & (TX_RING - 1)] = lo;
+            c = crc16_update(c, lo);
+            if (group_done) {
+                tx_ring[w++ & (TX_RING - 1)] = hi_byte;
+                c = crc16_update(c, hi_byte);
+            }
+            t++;
+            n--;
+        }
+        sample_tail = t;
+        tx_publish(w);
+        tx_kick();
+        offer_chain();
+    }
+    crc = c;
+    left = n;
+    pk = p;
+    if (!left) {
+        uint8_t out[4];
+        uint8_t k = pack10_finish(&pk, out);
+        for (uint8_t i = 0; i < k; i++)
+            tx_put_crc(out[i]);
+        uint16_t c = crc;
+        tx_put((uint8_t)c);
+        tx_put((uint8_t)(c >> 8));
+        writing = 0;
+        frames_written++;
+    }
+}
+
+/* ---- settings ----------------------------------------------------------------------- */
+
+static void apply_mode(uint8_t m)
+{
+    mode = m;
+    uint8_t ps = m ? ADC_PS_PRECISE : ADC_PS_FAST;
+    adcsra_run = (uint8_t)(_BV(ADEN) | _BV(ADIE) | ps);
+    /* 1.5 ADC clocks after the conversion start, +4 cycles margin, -4 for the interrupt response. */
+    sh_wait = (uint8_t)(3u << (ps - 1));
+    conv_ticks = (uint8_t)((13u << ps) / 8);
+}
+
+static void apply_geometry(void)
+{
+    n_rows = identity.rows;
+    n_cols = identity.cols;
+    wrap_clocks = (uint8_t)(SCAN_CHAIN_BITS - (n_rows - 1));
+    frame_bytes = (uint16_t)(FRAME_HEADER_BYTES + pack10_size((uint16_t)n_rows * n_cols) + PROTO_CRC);
+    tx_limit = (uint16_t)(TX_RING - frame_bytes - REPLY_RESERVE);
+}
+
+static void load_identity(void)
+{
+    eeprom_read_block(&identity, &ee_identity, sizeof identity);
+    if (identity.magic != IDENTITY_MAGIC || identity.rows < 1 || identity.rows > 16 || identity.cols < 1 ||
+        identity.cols > 16) {
+        memset(&identity, 0, sizeof identity);
+        identity.magic = IDENTITY_MAGIC;
+        identity.rows = 16;
+        identity.cols = 16;
+    }
+    apply_geometry();
+}
+
+/* ---- commands ----------------------------------------------------------------------- */
+
+static uint8_t room_for(uint8_t n)
+{
+    cli();
+    uint8_t ok = tx_free() >= n;
+    sei();
+    return ok;
+}
+
+/* Queue one reply; the caller has checked room_for(). */
+static void reply(uint8_t type, const uint8_t *payload, uint8_t len)
+{
+    uint8_t msg[PROTO_HEADER + INFO_PAYLOAD + PROTO_CRC];
+    uint8_t n = proto_envelope(type, payload, len, msg);
+    cli();
+    chain_ok = 0;  /* granted before this reply took its room: offer again */
+    tx_reserved += n;
+    sei();
+    for (uint8_t i = 0; i < n; i++)
+        tx_put(msg[i]);
+}
+
+static void send_info(void)
+{
+    info_t info;
+    uint8_t payload[INFO_PAYLOAD];
+    info.fw[0] = FW_MAJOR;
+    info.fw[1] = FW_MINOR;
+    info.fw[2] = FW_PATCH;
+    info.serial = identity.serial;
+    memcpy(info.pad_id, identity.pad_id, PAD_ID_SIZE);
+    info.rows = n_rows;
+    info.cols = n_cols;
+    info.bits = 10;
+    info.mode = mode;
+    info.period_us = period_us;
+    info.baud = BAUD;
+    info.streaming = streaming;
+    proto_info_payload(&info, payload);
+    reply(MSG_INFO, payload, INFO_PAYLOAD);
+    wdt_flag = 0;
+}
+
+static uint8_t needs_quiet(const command_t *c)
+{
+    return !c->error && (c->type == CMD_STOP || c->type == CMD_SET_MODE || c->type == CMD_SET_IDENTITY);
+}
+
+/* Execute a command and answer it; returns 0 (and does nothing) while the reply does not fit yet. */
+static uint8_t execute(const command_t *c)
+{
+    uint8_t need = c->error ? 10 : c->type == CMD_INFO ? PROTO_HEADER + INFO_PAYLOAD + PROTO_CRC : 9;
+    if (!room_for(need))
+        return 0;
+    if (c->error) {
+        uint8_t p[2] = {c->type, c->error};
+        reply(MSG_ERROR, p, 2);
+        return 1;
+    }
+    switch (c->type) {
+    case CMD_INFO:
+        send_info();
+        return 1;
+    case CMD_START:
+        if (!streaming) {
+            streaming = 1;
+            next_start_us = now_us();
+        }
+        break;
+    case CMD_STOP:
+        streaming = 0;
+        break;
+    case CMD_SET_MODE:
+        apply_mode(c->payload[0]);
+        period_us = proto_u32(c->payload + 1);
+        next_start_us = now_us();
+        break;
+    case CMD_SET_IDENTITY:
+        identity.magic = IDENTITY_MAGIC;
+        identity.serial = proto_u32(c->payload);
+        memcpy(identity.pad_id, c->payload + 4, PAD_ID_SIZE);
+        identity.rows = c->payload[20];
+        identity.cols = c->payload[21];
+        eeprom_update_block(&identity, &ee_identity, sizeof identity);
+        apply_geometry();
+        break;
+    }
+    reply(MSG_ACK, &c->type, 1);
+    return 1;
+}
+
+/* Parse received bytes; act on one command at a time, only between frames. */
+static void service_commands(void)
+{
+    while (!have_pending && rx_tail != rx_head) {
+        parser_push(&parser, rx_ring[rx_tail & (RX_RING - 1)]);
+        rx_tail++;
+        have_pending = parser_next(&parser, &pending);
+    }
+    if (!have_pending && parser_next(&parser, &pending))
+        have_pending = 1;
+    if (!have_pending || writing)
+        return;
+    if (needs_quiet(&pending)) {
+        stop_chaining();
+        if (adc_state != ADC_IDLE || frames_written != frames_begun)
+            return;
+    }
+    if (execute(&pending))
+        have_pending = 0;
+}
+
+static void service_runs(void)
+{
+    if (!streaming || adc_state != ADC_IDLE || (have_pending && needs_quiet(&pending)))
+        return;
+    if ((uint8_t)(sample_head - sample_tail) >= SAMPLE_BACKLOG_MAX)
+        return;
+    cli();
+    uint16_t room = tx_free();
+    sei();
+    if (room < frame_bytes + REPLY_RESERVE)
+        return;
+    if (period_us) {
+        uint32_t now = now_us();
+        if ((int32_t)(now - next_start_us) < 0)
+            return;
+        next_start_us += period_us;
+        if ((int32_t)(now - next_start_us) > 0)
+            next_start_us = now + period_us;  /* fell behind by more than a period: resynchronize */
+    }
+    may_continue = period_us == 0;
+    start_run();
+}
+
+static void hw_init(void)
+{
+    SR_DATA_DDR |= _BV(SR_DATA_BIT);
+    SR_CLOCK_DDR |= _BV(SR_CLOCK_BIT);
+    SR_LATCH_DDR |= _BV(SR_LATCH_BIT);
+    MUX_EN_PORT |= _BV(MUX_EN_BIT);  /* inhibited until the first run */
+    MUX_EN_DDR |= _BV(MUX_EN_BIT);
+    MUX_SEL_DDR |= MUX_MASK;
+    shift_line(SCAN_RESET_SHIFTS, 0);  /* no line driven */
+
+    UCSR0A = _BV(U2X0);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+    UBRR0H = (uint8_t)(UBRR_VALUE >> 8);
+    UBRR0L = (uint8_t)UBRR_VALUE;
+    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+
+    TCCR0A = 0;
+    TCCR0B = _BV(CS00);             /* Timer0: CPU clock, for the S/H waits */
+    TCCR1A = 0;
+    TCCR1B = _BV(CS11);             /* Timer1: clk/8 = 0.5 us ticks, the board clock */
+    TIMSK1 = _BV(TOIE1);
+
+    DIDR0 = _BV(ADC_SENSE_CHANNEL);
+    ADMUX = _BV(REFS0) | ADC_SENSE_CHANNEL;  /* AVcc reference */
+    ADCSRB = 0;                               /* auto-trigger source: free running */
+    apply_mode(0);
+    /* The first conversion after enabling takes 25 ADC clocks; do it now, outside any frame. */
+    ADCSRA = (uint8_t)(_BV(ADEN) | _BV(ADSC) | ADC_PS_FAST);
+    while (ADCSRA & _BV(ADSC)) {
+    }
+    (void)ADCL;
+    (void)ADCH;
+    ADCSRA = (uint8_t)(adcsra_run | _BV(ADIF));  /* writing ADIF = 1 clears it */
+}
+
+int main(void)
+{
+    wdt_flag = (reset_cause & _BV(WDRF)) != 0;
+    load_identity();
+    parser_init(&parser);
+    hw_init();
+    sei();
+    wdt_enable(WDTO_500MS);
+    for (;;) {
+        wdt_reset();
+        tx_kick();
+        offer_chain();
+        service_frames();
+        service_commands();
+        service_runs();
+#ifdef BUG_HANG_AFTER
+        if (seq >= BUG_HANG_AFTER && !wdt_flag)
+            for (;;) {
+            }
+#endif
+    }
+}

@@ -133,6 +133,22 @@ def _pin1_sentence(t: Tail) -> str:
     return f"{t.connector} pin 1 carries {_kind(t)} {line}"
 
 
+def _board_pin_rule(ts: list[Tail]) -> str:
+    """How each board connector numbers its lines, in words (from the pin map, as the tails carry it)."""
+    out = {}
+    for t in ts:
+        b = t.wiring.board
+        n = len(b.line_pins)
+        if b.line_pins == tuple(range(1, n + 1)):
+            out[b.ref] = f"{b.ref} ({b.name}) carries line k on pin k+1"
+        elif b.line_pins == tuple(range(b.pins, b.pins - n, -1)):
+            out[b.ref] = (f"{b.ref} ({b.name}) is numbered from its far end, line k on pin {b.pins}-k, so its "
+                          f"pad connector carries the highest {_kind(t)} of a full section on pin 1")
+        else:
+            out[b.ref] = f"{b.ref} ({b.name}) carries its lines on the pins in the table"
+    return "; ".join(out.values())
+
+
 def _connector_tables(ts: list[Tail]) -> str:
     """Pad pin -> thread -> board pin, per connector: the pin order of the tail, from the board's pin map."""
     out = []
@@ -284,8 +300,8 @@ Cut the threads at the jig, keeping the tails and the threads' free far ends (tr
 each bundle along its film tail without crossing threads and fix each thread to the connector pin the table
 gives; secure the joints with adhesive (as the paper does). The pin order is **not** simply thread order: it
 follows from the reading board's connector pins (`kicad/pinmap.toml`, which the board's schematic is checked
-against) through the cable of step 8: {CABLE.description} ({CABLE.rule}). On the board, J2 (COLS) is
-numbered from its far end, so a columns connector carries its highest column on pin 1. Mount each connector so that
+against) through the cable of step 8: {CABLE.description} ({CABLE.rule}). On the board,
+{_board_pin_rule(con)}. Mount each connector so that
 its pin 1 is where the templates and the [order map](order-map.png) mark it: the threads then reach their pins
 without crossing.
 
@@ -326,7 +342,7 @@ y = {corner['y_mm']:.2f} mm (row 0 toward the finger base, as on the order map) 
 
 ## 8. First light
 
-Connect each rows connector to the board's ROWS connector (J1) and each columns connector to COLS (J2) with
+Connect each rows connector to the board's ROWS connector and each columns connector to COLS with
 {CABLE.description}: {CABLE.rule}, which is what the pin tables of step 5 assume
 ({', '.join(f'{t.connector} to board {t.section + 1} {t.wiring.board.ref}' for t in con)}). Then:
 

@@ -81,13 +81,13 @@ def test_empty_mesh_is_an_error_and_open_mesh_a_warning(tmp_path):
     assert "two_fingers" in json.loads(p.stdout)
 
 
-def _write_recording(path, seq, with_gripper=True) -> None:
+def _write_recording(path, seq, with_gripper=True, grasp=True) -> None:
     host0 = 1.7e9
     with RecordingWriter(path, [{"id": 0, "finger": 0}, {"id": 1, "finger": 1}]) as w:
         first = seq.steps[0]
         steps = [(-1.0 + 0.1 * k, first.ee_pose, first.opening_mm, seq.baseline)
                  for k in range(10)]                                  # unloaded frames before the grasp
-        steps += [(s.t, s.ee_pose, s.opening_mm, s.counts) for s in seq.steps]
+        steps += [(s.t, s.ee_pose, s.opening_mm, s.counts) for s in seq.steps if grasp]
         for k, (t, ee, opening, counts) in enumerate(steps):
             if with_gripper:
                 w.write_event({"type": "gripper", "ee_pose": ee.ravel().tolist(), "opening_mm": opening},
@@ -136,3 +136,14 @@ def test_other_pad_designs_flow_through(tmp_path):
     assert s["two_fingers"]["add_s_mm_median"] < 3.0          # a coarser pad still locks on
     design.write_text('schema = 1\nrows = 8\ncols = 8\npitch_mm = -1\n')
     _one_line_error(run("pose", "--pad-design", str(design), "--sequences", "1"), "pitch_mm")
+
+
+def test_recording_without_contact_coasts(tmp_path):
+    seq = simulate(hex_key(), SequenceSpec(seed=2, steps=(1, 0, 0, 0)))
+    rec = tmp_path / "idle.vtrec"
+    _write_recording(rec, seq, grasp=False)                                 # only the unloaded frames
+    p = run("pose", "--recording", str(rec), "--particles", "300", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["updates"] == 10 and s["contacts_median"] == 0
+    assert s["final_modes"]                                   # still says where it believes the key is

@@ -189,12 +189,10 @@ def solder_order(parts: list[BoardPart]) -> list[tuple[int, BoardPart, str]]:
 
 def plot_placement(placements: list[Placement], path: Path) -> None:
     """Top view of where each reference goes (KiCad coordinates, y flipped to match the PCB view)."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 6), dpi=110)
+    fig = Figure(figsize=(6.5, 6), dpi=110)
+    ax = fig.subplots()
     for side, color in (("top", "#1f77b4"), ("bottom", "#d62728")):
         pts = [p for p in placements if p.side.lower().startswith(side[:3])]
         if not pts:
@@ -209,4 +207,3 @@ def plot_placement(placements: list[Placement], path: Path) -> None:
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

@@ -14,12 +14,10 @@ from pathlib import Path
 
 import ezdxf
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
-from matplotlib.transforms import Bbox  # noqa: E402
+import numpy as np
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+from matplotlib.transforms import Bbox
 
 LAYERS = {  # name: (RGB for PDF/SVG, DXF ACI colour)
     "cut": ((1.0, 0.0, 0.0), 1),
@@ -83,7 +81,7 @@ def paper_for(width_mm: float, height_mm: float) -> tuple[str, float, float]:
 
 
 def _figure(sheet: Sheet, dpi: float = 72.0):
-    fig = plt.figure(figsize=(sheet.width_mm / MM_PER_INCH, sheet.height_mm / MM_PER_INCH), dpi=dpi)
+    fig = Figure(figsize=(sheet.width_mm / MM_PER_INCH, sheet.height_mm / MM_PER_INCH), dpi=dpi)
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     ax.set_xlim(0.0, sheet.width_mm)
     ax.set_ylim(0.0, sheet.height_mm)
@@ -112,7 +110,6 @@ def write_pdf(sheets: Sequence[Sheet], path: Path) -> None:
         for sheet in sheets:
             fig = _figure(sheet)
             pdf.savefig(fig)
-            plt.close(fig)
 
 
 def write_png(sheet: Sheet, path: Path, dpi: int = 110) -> None:
@@ -124,7 +121,6 @@ def write_png(sheet: Sheet, path: Path, dpi: int = 110) -> None:
         if sheet.preview_mm is not None:
             box = Bbox(np.array(sheet.preview_mm, float).reshape(2, 2) / MM_PER_INCH)
         fig.savefig(path, dpi=dpi, bbox_inches=box)
-        plt.close(fig)
 
 
 def _hex(rgb: tuple[float, float, float]) -> str:

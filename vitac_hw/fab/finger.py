@@ -129,16 +129,15 @@ def build_finger(d: PadDesign) -> Finger:
 
 def write_finger(d: PadDesign, out_dir: Path) -> tuple[Finger, list[Path]]:
     """finger.stl (binary, mm) and a finger.png preview (side profile and top view with the pad)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
 
     f = build_finger(d)
     out_dir.mkdir(parents=True, exist_ok=True)
     stl, png = out_dir / "finger.stl", out_dir / "finger.png"
     f.mesh.export(stl)
-    fig, (side, top) = plt.subplots(2, 1, figsize=(7, 6), dpi=110)
+    fig = Figure(figsize=(7, 6), dpi=110)
+    side, top = fig.subplots(2, 1)
     for poly in [f.profile]:
         xs, zs = poly.exterior.xy
         side.fill(xs, zs, fc="#9ecae1", ec="#08519c", lw=0.8)
@@ -154,9 +153,9 @@ def write_finger(d: PadDesign, out_dir: Path) -> tuple[Finger, list[Path]]:
     side.set_aspect("equal")
     side.legend(fontsize=7, loc="lower right")
     base = f.spec.shape["base_length_mm"]
-    top.add_patch(plt.Rectangle((-base, -f.width_mm / 2), f.length_mm + base, f.width_mm, fc="#9ecae1",
+    top.add_patch(Rectangle((-base, -f.width_mm / 2), f.length_mm + base, f.width_mm, fc="#9ecae1",
                                 ec="#08519c"))
-    top.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fc="#f6d28b", ec="#b07b1c", label="pad pocket"))
+    top.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fc="#f6d28b", ec="#b07b1c", label="pad pocket"))
     top.set_xlim(-base - 3, f.length_mm + 3)
     top.set_ylim(-f.width_mm / 2 - 3, f.width_mm / 2 + 3)
     top.set_aspect("equal")
@@ -166,5 +165,4 @@ def write_finger(d: PadDesign, out_dir: Path) -> tuple[Finger, list[Path]]:
     top.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(png)
-    plt.close(fig)
     return f, [stl, png]

@@ -15,19 +15,16 @@ import csv
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon as PolygonPatch
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
-
-from vitac_hw.board.pinmap import PadConnector  # noqa: E402
-from vitac_hw.fab.cable import CABLE  # noqa: E402
-from vitac_hw.fab.layout import Tail, film_polygon, section_boundaries, tails  # noqa: E402
-from vitac_hw.pad.design import AXES, PadDesign  # noqa: E402
-from vitac_hw.pad.geometry import pad_geometry  # noqa: E402
+from vitac_hw.board.pinmap import PadConnector
+from vitac_hw.fab.cable import CABLE
+from vitac_hw.fab.layout import Tail, film_polygon, section_boundaries, tails
+from vitac_hw.pad.design import AXES, PadDesign
+from vitac_hw.pad.geometry import pad_geometry
 
 FRAME_NOTE = ("finger frame: origin at the finger base on its contact face, +x toward the fingertip, +z the "
               "outward normal (toward the object), y = z cross x. Seen from the contact side, +x points right "
@@ -120,7 +117,8 @@ def plot_order_map(d: PadDesign, path: Path, units: list[dict], cons: list[dict]
     x0, y0 = film.min(axis=0) - 6
     x1, y1 = film.max(axis=0) + 6
     scale = 7.5 / max(x1 - x0, y1 - y0)
-    fig, ax = plt.subplots(figsize=((x1 - x0) * scale + 1.2, (y1 - y0) * scale + 1.0), dpi=dpi)
+    fig = Figure(figsize=((x1 - x0) * scale + 1.2, (y1 - y0) * scale + 1.0), dpi=dpi)
+    ax = fig.subplots()
     ax.add_patch(PolygonPatch(film, closed=True, fc="#f6d28b", ec="#b07b1c", lw=0.8, label="polyimide film"))
     cell_font = max(2.5, min(8.0, p * scale * 72 / 2.3))  # a 3-digit index fits its cell
     for u in units:
@@ -167,4 +165,3 @@ def plot_order_map(d: PadDesign, path: Path, units: list[dict], cons: list[dict]
     ax.tick_params(labelsize=7)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)

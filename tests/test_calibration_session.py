@@ -52,6 +52,27 @@ def test_full_session_meets_every_acceptance_figure(tmp_path):
     report = Path(m["report"])
     assert report.is_file() and {p.name for p in report.parent.glob("*.png")} >= {
         "units.png", "blocks_heatmap.png", "blocks_box.png", "before_after.png"}
+    _calibrated_recording_matches_the_press_it_recorded(m["record"], truth, tmp_path)
+
+
+def _calibrated_recording_matches_the_press_it_recorded(record: str, truth: PadParams, tmp_path: Path) -> None:
+    """A recording of the rig's demo fingertip (spread over many units, most never characterized),
+    calibrated with the record, gives the total force the pad carried (within hysteresis and gain spread)."""
+    from vitac_hw.calibration.streams import calibrate_decoded, load_calibrations
+    from vitac_hw.io.recording import Recording
+    from vitac_hw.pad.geometry import pad_geometry
+    from vitac_hw.sim.rig import DemoPress
+
+    out = tmp_path / "demo.vtrec"
+    rec = _cli(["record", "--port", "sim://t-full?seed=2&dead=1&scene=demo", "--seconds", "1", "--out", str(out)])
+    assert rec.returncode == 0, rec.stderr
+    decoded = Recording(out).decode(0)
+    (stats,) = calibrate_decoded(load_calibrations([record], 1), [decoded], tmp_path / "force.npz")
+    force = np.load(tmp_path / "force.npz", allow_pickle=False)["s0_force_n"].sum(axis=(1, 2))
+    demo, alive = DemoPress(pad_geometry()), truth.alive_mask()
+    carried = np.array([demo.forces(t)[alive].sum() for t in decoded.board_seconds()])
+    assert stats["frames"] == len(force) > 10
+    assert np.median(np.abs(force / carried - 1)) < 0.15
 
 
 @pytest.mark.parametrize("seed", [3, 8, 21, 34, 55])

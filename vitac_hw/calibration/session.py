@@ -190,7 +190,7 @@ class HumanOperator:
 
     def place(self, tips: list[tuple[float, float, float]], text: str) -> None:
         self.console.print(f"[bold]{text}[/bold]")
-        input("  press Enter when the tip is placed (no load) ")
+        self.console.input("  press Enter when the tip is placed (no load) ")   # on stderr: --json stays clean
 
     def load(self, forces: list[float], text: str) -> None:
         self.console.print(f"  {text}")

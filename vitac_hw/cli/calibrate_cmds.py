@@ -9,6 +9,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from vitac_hw.cli.app import app
+from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
 from vitac_hw.errors import UserError
 
@@ -114,3 +115,41 @@ def calibrate(
     console.print(f"  saturation onset {m['saturation_onset_n']:.2f} N, held-out force error "
                   f"{m.get('force_rel_rmse', nan):.1%} RMS, block CV {m.get('cv_before', nan):.1%}"
                   f" -> {m.get('cv_after', nan):.1%}, dead lines: {dead}")
+
+
+@bench_app.command("calibration")
+def bench_calibration(
+    frames: int = typer.Option(2000, min=1, help="Frames per batch to calibrate."),
+    repeats: int = typer.Option(3, min=1, help="Best of this many runs."),
+) -> None:
+    """Calibrated frames per second (`Calibration.apply` on a batch) and the joint fit time, as JSON."""
+    import numpy as np
+
+    from vitac_hw.calibration.fit import Press, fit_units
+    from vitac_hw.calibration.record import Calibration
+    from vitac_hw.pad.physics import ADC_LEVELS, G_AT_1N, KNEE_SHARPNESS, PadParams
+
+    params = PadParams.from_seed(0)
+    shape = (params.rows, params.cols)
+    cal = Calibration(pad="bench", meta={}, baseline_counts=params.true_voltage(np.zeros(shape)) * ADC_LEVELS,
+                      noise_lsb=np.ones(shape), drift_lsb_per_min=np.zeros(shape), adc_shift_lsb=0.0,
+                      a=np.log(params.gain * G_AT_1N * 1e6), b1=params.alpha, psi=np.log(params.f_sat), b2=0.0,
+                      k=KNEE_SHARPNESS, f_min=np.full(shape, 0.1), f_max=np.full(shape, 12.0),
+                      log_gain=np.zeros(shape), dead=~params.alive_mask())
+    rng = np.random.default_rng(0)
+    batch = np.stack([params.true_voltage(rng.uniform(0, 6, shape) * (rng.random(shape) < 0.2)) * ADC_LEVELS
+                      for _ in range(min(frames, 64))])
+    batch = np.resize(batch, (frames, *shape))
+    best = min(_timed(lambda: cal.apply(batch)) for _ in range(repeats))
+    forces = np.geomspace(0.1, 12, 28)
+    presses = [Press(r, c, forces, np.log(params.gain[r, c] * G_AT_1N * 1e6) + params.alpha[r, c] * np.log(forces)
+                     - params.alpha[r, c] * np.log1p((forces / params.f_sat[r, c]) ** KNEE_SHARPNESS) / KNEE_SHARPNESS)
+               for r, c in [(1, 2), (4, 9), (7, 5), (10, 12), (13, 3)] * 3]
+    fit_s = min(_timed(lambda: fit_units(presses)) for _ in range(repeats))
+    print_json({"apply_frames_per_s": frames / best, "frames": frames, "fit_s_5_units_x_3_presses": fit_s})
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0

@@ -1,0 +1,56 @@
+"""Calibrations for the streaming commands: one record per board, checked against what each board reports.
+
+`record`, `replay` and `view` take ``--calibration PAD`` once per board; these helpers
+keep the pairing and the pad-id check in one place.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vitac_hw.calibration.record import Calibration, CalibrationError
+
+
+def load_calibrations(names: list[str], n_streams: int) -> list[Calibration]:
+    """One calibration per stream, in stream order (a single name is used for a single stream only)."""
+    if names and len(names) != n_streams:
+        raise CalibrationError(f"{n_streams} board(s) but {len(names)} --calibration value(s): give one per board, "
+                               "in --port order")
+    return [Calibration.load(n) for n in names]
+
+
+def check_boards(calibrations: list[Calibration], infos: list) -> None:
+    """Refuse a board whose pad id or geometry (from its INFO reply) is not its calibration's."""
+    for cal, info in zip(calibrations, infos, strict=False):
+        if info is not None:
+            cal.check_board(info.pad_id, info.rows, info.cols)
+
+
+def calibrate_decoded(calibrations: list[Calibration], decoded: list, export: Path | None = None) -> list[dict]:
+    """Force statistics per decoded stream; with ``export``, also an .npz of newtons and [0, 1] per stream.
+
+    The npz holds ``s{k}_force_n``, ``s{k}_normalized`` (float32, (n, rows, cols)) and
+    ``s{k}_in_range`` (bool), written with numpy's zip-of-.npy format (no pickle).
+    """
+    stats, arrays = [], {}
+    for cal, d in zip(calibrations, decoded, strict=True):
+        if d.batch is None:
+            stats.append({"stream": d.stream, "pad": cal.pad, "frames": 0})
+            continue
+        out = cal.apply(d.batch.samples)
+        total = out.force_n.sum(axis=(1, 2))
+        stats.append({"stream": d.stream, "pad": cal.pad, "frames": int(len(total)),
+                      "total_force_max_n": float(total.max()), "total_force_mean_n": float(total.mean()),
+                      "unit_force_max_n": float(out.force_n.max()),
+                      "loaded_in_range": float(out.in_range.sum() / max((out.force_n > 0).sum(), 1))})
+        arrays[f"s{d.stream}_force_n"] = out.force_n.astype(np.float32)
+        arrays[f"s{d.stream}_normalized"] = out.normalized.astype(np.float32)
+        arrays[f"s{d.stream}_in_range"] = out.in_range
+    if export is not None:
+        try:
+            np.savez_compressed(export, **arrays)
+        except OSError as exc:
+            raise CalibrationError(f"cannot write {export}: {exc.strerror or exc}") from None
+    return stats

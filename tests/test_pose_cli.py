@@ -147,3 +147,30 @@ def test_recording_without_contact_coasts(tmp_path):
     s = json.loads(p.stdout)
     assert s["updates"] == 10 and s["contacts_median"] == 0
     assert s["final_modes"]                                   # still says where it believes the key is
+
+
+def _nominal_calibration(pad: str):
+    """A record with the pad family's nominal curve (25 uS at 1 N, power 1, onset 9 N), not this pad's fit."""
+    from vitac_hw.calibration.record import Calibration
+
+    ones = np.ones((16, 16))
+    return Calibration(pad=pad, meta={}, baseline_counts=3 * ones, noise_lsb=ones, drift_lsb_per_min=0 * ones,
+                       adc_shift_lsb=0.0, a=np.log(25.0) * ones, b1=ones, psi=np.log(9.0) * ones, b2=0.2, k=6.0,
+                       f_min=0.01 * ones, f_max=12 * ones, log_gain=0 * ones, dead=np.zeros((16, 16), bool))
+
+
+def test_recording_tracked_through_calibration_records(tmp_path):
+    key = hex_key()
+    seq = simulate(key, SequenceSpec(seed=12, steps=(3, 10, 0, 0)))
+    rec = tmp_path / "grasp.vtrec"
+    _write_recording(rec, seq)
+    dirs = [str(_nominal_calibration(name).save(tmp_path / name).parent) for name in ("pad-a", "pad-b")]
+    p = run("pose", "--recording", str(rec), "-c", dirs[0], "-c", dirs[1], "--force-threshold", "0.05",
+            "--particles", "1000", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    best = np.asarray(s["final_modes"][0]["pose"]).reshape(4, 4)
+    assert add_s(best, seq.steps[-1].truth, key.surface_points(800)) < 3.0
+    assert symmetric_rotation_error_deg(best, seq.steps[-1].truth, key) < 5.0
+    _one_line_error(run("pose", "--recording", str(rec), "-c", dirs[0]), "two calibration records")
+    _one_line_error(run("pose", "--sequences", "1", "-c", dirs[0], "-c", dirs[1]), "--recording")

@@ -12,6 +12,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from vitac_hw.calibration.record import Calibration
 from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
@@ -26,9 +27,9 @@ from vitac_hw.pose.filter import FilterConfig, Observation, ParticleFilter
 from vitac_hw.pose.objects import ObjectModel, load_object
 from vitac_hw.pose.observe import grasp_pivot, observe
 from vitac_hw.pose.plot import check_plot_path, plot_track
-from vitac_hw.pose.recorded import recording_readings
+from vitac_hw.pose.recorded import calibrated_forces, recording_readings
 from vitac_hw.pose.sequences import SequenceSpec, simulate
-from vitac_hw.pose.track import track
+from vitac_hw.pose.track import Calibrate, track
 
 OBJECT_HELP = ("Object: hexkey, spatula, peg (sizes in mm: hexkey:5,90,28, peg:10,50), or a mesh file trimesh "
                "reads (.stl, .obj, .ply, ...).")
@@ -61,6 +62,10 @@ def pose(
                                                        "across and along the fingers, mm (hexkey: -25 0 leaves "
                                                        "only the long arm on the pads)."),
     pad_design: Path = typer.Option(None, help="Pad design file on both fingers (default: the paper's 16x16 pad)."),
+    calibration: list[str] = typer.Option(None, "--calibration", "-c", help="With --recording: calibration record "
+                                          "(pad name or directory) of finger 0, then finger 1; contacts are then "
+                                          "units above --force-threshold."),
+    force_threshold: float = typer.Option(0.1, help="Force (N) above which a calibrated unit is a contact."),
     out: Path = typer.Option(None, "--out", "-o", help="Write per-step poses (and errors) as CSV."),
     plot: Path = typer.Option(None, "--plot", help="Figure of the first run: .png (one panel per phase), "
                               ".gif or .mp4 (every step)."),
@@ -79,9 +84,15 @@ def pose(
         obj, field = _object_and_field(obj_name)
         config = FilterConfig(particles=particles)
         if recording is not None:
+            calibrate = None
+            if calibration:
+                calibrate = calibrated_forces(recording, [Calibration.load(c) for c in calibration])
+                threshold = force_threshold
             _track_recording(recording, obj, field, config, grip, threshold, prior_trans_mm, prior_rot_deg, out,
-                             plot, as_json)
+                             plot, as_json, calibrate)
             return
+        if calibration:
+            raise UserError("--calibration applies to --recording; the simulated pads are read as raw counts")
         spec = SequenceSpec(seed=seed, threshold_counts=threshold, prior_trans_mm=prior_trans_mm,
                             prior_rot_deg=prior_rot_deg, grasp_shift_mm=tuple(grasp_shift_mm))
         with Progress(TextColumn("simulated grasps"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -112,7 +123,7 @@ def pose(
 
 def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config: FilterConfig, grip: GripperModel,
                      threshold: float, prior_trans_mm: float, prior_rot_deg: float, out: Path | None,
-                     plot: Path | None, as_json: bool) -> None:
+                     plot: Path | None, as_json: bool, calibrate: Calibrate | None) -> None:
     readings, baseline = recording_readings(path)
     if baseline.shape[1:] != (grip.pad.rows, grip.pad.cols):
         raise UserError(f"{path}: frames are {baseline.shape[1]}x{baseline.shape[2]} but the pad design has "
@@ -121,7 +132,8 @@ def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config:
     grasp_to_ee = np.eye(4)
     grasp_to_ee[:3, 3] = grasp_pivot(grip, np.eye(4), 0.0)
     prior = first.ee_pose @ grasp_to_ee @ obj.grasp
-    estimates = track(readings, obj, field, prior, prior_trans_mm, prior_rot_deg, baseline, threshold, config, grip)
+    estimates = track(readings, obj, field, prior, prior_trans_mm, prior_rot_deg, baseline, threshold, config, grip,
+                      calibrate=calibrate)
     labels = ["recording"] * len(estimates)
     if out is not None:
         write_csv(out, estimate_rows(path.stem, estimates, [None] * len(estimates), labels, obj,

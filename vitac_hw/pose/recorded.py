@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from vitac_hw.calibration.record import Calibration
 from vitac_hw.errors import UserError
 from vitac_hw.io.recording import Recording
-from vitac_hw.pose.track import Reading
+from vitac_hw.pose.track import Calibrate, Reading
 
 BASELINE_FRAMES = 10
 
@@ -48,6 +49,29 @@ def _finger_streams(rec: Recording) -> list[int | None]:
     if by_finger:
         return [by_finger.get(0), by_finger.get(1)]
     return (ids + [None, None])[:2]
+
+
+def calibrated_forces(path: str | Path, calibrations: list[Calibration]) -> Calibrate:
+    """Force (N) per unit from each finger's calibration record (finger 0 first), checked against the
+    pad ids the boards reported when the recording started."""
+    if len(calibrations) != 2:
+        raise UserError(f"give two calibration records, finger 0 then finger 1 (got {len(calibrations)})")
+    rec = Recording(path)
+    infos = rec.events("info")
+    boards = infos[0][1].get("boards") if infos else None
+    fingers = _finger_streams(rec)
+    if isinstance(boards, list):
+        ids = rec.stream_ids()
+        for cal, stream in zip(calibrations, fingers, strict=True):
+            board = boards[ids.index(stream)] if stream in ids and ids.index(stream) < len(boards) else None
+            if isinstance(board, dict):
+                cal.check_board(str(board.get("pad_id") or ""), int(board.get("rows", cal.shape[0])),
+                                int(board.get("cols", cal.shape[1])))
+
+    def calibrate(finger: int, counts: np.ndarray, baseline: np.ndarray) -> np.ndarray:
+        return calibrations[finger].apply(counts, baseline).force_n
+
+    return calibrate
 
 
 def recording_readings(path: str | Path, rate_hz: float = 10.0) -> tuple[list[Reading], np.ndarray]:

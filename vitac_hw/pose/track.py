@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,10 +39,19 @@ class Estimate:
         return self.modes[0].pose if self.modes else None
 
 
+# (finger, raw counts, that pad's no-load baseline) -> calibrated frame, e.g. force in newtons
+Calibrate = Callable[[int, np.ndarray, np.ndarray], np.ndarray]
+
+
 def track(readings: Iterable[Reading], obj: ObjectModel, field: DistanceField, prior_pose: np.ndarray,
           prior_trans_mm: float, prior_rot_deg: float, baseline: np.ndarray, threshold: float,
-          config: FilterConfig | None = None, gripper: GripperModel | None = None, seed: int = 0) -> list[Estimate]:
-    """Estimates after every reading. The prior is a Gaussian around ``prior_pose`` (the planned grasp)."""
+          config: FilterConfig | None = None, gripper: GripperModel | None = None, seed: int = 0,
+          calibrate: Calibrate | None = None) -> list[Estimate]:
+    """Estimates after every reading. The prior is a Gaussian around ``prior_pose`` (the planned grasp).
+
+    A unit is a contact when its value exceeds ``threshold``: baseline-subtracted counts, or with
+    ``calibrate`` the calibrated frame (then ``threshold`` is in its unit, e.g. newtons).
+    """
     grip = gripper or GripperModel()
     pf = ParticleFilter(field, obj.mesh.centroid, config, seed=seed)
     pf.initialize(prior_pose, prior_trans_mm, prior_rot_deg)
@@ -54,8 +63,10 @@ def track(readings: Iterable[Reading], obj: ObjectModel, field: DistanceField, p
             pf.predict(r.ee_pose @ np.linalg.inv(last_ee), grasp_pivot(grip, r.ee_pose, r.opening_mm),
                        r.ee_pose[:3, 1])                               # the closing axis: EE +y
         last_ee = r.ee_pose
-        obs = observe(grip, r.ee_pose, r.opening_mm, np.asarray(r.counts, float) - baseline, threshold,
-                      pf.config.behind_mm)
+        counts = np.asarray(r.counts, float)
+        frames = (np.stack([calibrate(k, counts[k], baseline[k]) for k in (0, 1)]) if calibrate
+                  else counts - baseline)
+        obs = observe(grip, r.ee_pose, r.opening_mm, frames, threshold, pf.config.behind_mm)
         pf.update(obs)
         modes = pf.modes()
         out.append(Estimate(r.t, len(obs.contacts), modes, time.perf_counter() - start, obs.contacts))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -92,7 +93,7 @@ def calibrate(
                 "rig": {"port": ctx["port"], "board_serial": info.serial, "board_pad_id": info.pad_id,
                         "simulated": sim},
                 "gauge": {"url": ctx["gauge"], "model": ctx["gauge_model"]},
-                "session": {"journal": str(workdir / "journal.jsonl"), "started": ctx["started"],
+                "session": {"journal": os.path.relpath(workdir / "journal.jsonl", out), "started": ctx["started"],
                             "config_digest": config.digest()}}
         rig = ctx["rig"]
         an = analyze(points, config, meta, rig.params if rig is not None else None)

@@ -120,11 +120,12 @@ def test_recording_without_gripper_events_is_a_clear_error(tmp_path):
 
 
 def test_bench_pose_json():
-    p = run("bench", "pose", "--json", "--particles", "300", "--contacts", "16", "--repeats", "3")
+    p = run("bench", "pose", "--json", "--particles", "300", "--contacts", "16", "--repeats", "3", "--baselines")
     assert p.returncode == 0, p.stderr
     b = json.loads(p.stdout)
     assert b["particles"] == 300 and b["contacts"] == 16
-    assert b["evals_per_s"] > 0 and b["step_hz"] > 0
+    for key in ("evals_per_s", "step_hz", "literal_evals_per_s", "kdtree_evals_per_s"):
+        assert b[key] > 0
 
 
 def test_other_pad_designs_flow_through(tmp_path):

@@ -68,3 +68,29 @@ def test_cache_roundtrip_and_key(tmp_path, monkeypatch):
     files[0].write_bytes(b"not a zip")                               # a damaged cache entry is rebuilt
     rebuilt = distance_field(mesh, spacing=0.5, margin=2.0)
     assert np.allclose(rebuilt.values, first.values)
+
+
+def test_grid_distances_agree_with_the_literal_and_kdtree_likelihoods():
+    """Near the surface (where the likelihood lives) all three give the same squared distance."""
+    from scipy.spatial import cKDTree
+    from scipy.spatial.transform import Rotation
+
+    from vitac_hw.pose.baselines import kdtree_sq_distances, literal_sq_distances
+    from vitac_hw.pose.objects import hex_key
+
+    key = hex_key()
+    field = build_field(key.mesh)
+    rng = np.random.default_rng(2)
+    model = key.surface_points(40_000, seed=1)                     # dense: sampling error ~0.05 mm
+    R = Rotation.random(6, random_state=3).as_matrix()
+    t = rng.uniform(-50, 50, (6, 3))
+    # contacts: surface points of particle 0's pose, pushed off the surface by up to 1.5 mm
+    surf, face = trimesh.sample.sample_surface(key.mesh, 40, seed=4)
+    local = surf + key.mesh.face_normals[face] * rng.uniform(-0.5, 1.5, (40, 1))
+    contacts = local @ R[0].T + t[0]
+    lit = literal_sq_distances(R[:2], t[:2], model, contacts)
+    kd = kdtree_sq_distances(cKDTree(model), R, t, contacts)
+    assert np.allclose(lit, kd[:2])                                 # same quantity, two algorithms
+    obj_frame = np.einsum("ji,mj->mi", R[0], contacts - t[0])
+    grid = field.distance(obj_frame) ** 2
+    assert np.median(np.abs(np.sqrt(grid) - np.sqrt(kd[0]))) < 0.1

@@ -11,6 +11,7 @@ import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
+from scipy.spatial import cKDTree
 
 from vitac_hw.calibration.record import Calibration
 from vitac_hw.cli.app import app
@@ -20,6 +21,7 @@ from vitac_hw.errors import UserError
 from vitac_hw.pad.design import DesignError, load_design
 from vitac_hw.pad.geometry import pad_geometry
 from vitac_hw.points import GripperModel
+from vitac_hw.pose.baselines import kdtree_sq_distances, literal_sq_distances
 from vitac_hw.pose.evaluate import benchmark
 from vitac_hw.pose.export import estimate_rows, write_csv
 from vitac_hw.pose.field import DistanceField, distance_field
@@ -177,6 +179,8 @@ def bench_pose(
     particles: int = typer.Option(2000, min=10, help="Particles."),
     contacts: int = typer.Option(64, min=1, help="Active contacts per update."),
     repeats: int = typer.Option(30, min=3, help="Timed repetitions (the median is reported)."),
+    baselines: bool = typer.Option(False, "--baselines", help="Also time the literal formula and a k-d tree "
+                                   "likelihood (2,000 model points) for comparison."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Likelihood evaluations per second (particle x contact) and full update rate, on one core."""
@@ -229,6 +233,14 @@ def bench_pose(
         "wall_step_hz": 1.0 / step_wall,
         "timing": "median CPU time of one thread; wall_* include waiting for other processes",
     }
+    if baselines:
+        model = obj.surface_points(2000)
+        tree = cKDTree(model)
+        few = slice(0, 10)                                 # the literal formula is far too slow for all of them
+        lit_cpu, _ = timed(lambda: literal_sq_distances(pf.R[few], pf.t[few], model, obs.contacts))
+        kd_cpu, _ = timed(lambda: kdtree_sq_distances(tree, pf.R, pf.t, obs.contacts))
+        result["literal_evals_per_s"] = 10 * contacts / lit_cpu
+        result["kdtree_evals_per_s"] = particles * contacts / kd_cpu
     if as_json:
         print_json(result)
         return

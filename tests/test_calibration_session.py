@@ -22,7 +22,8 @@ import pytest
 import vitac_hw  # noqa: F401
 from vitac_hw.calibration import Calibration
 from vitac_hw.calibration.analysis import analyze
-from vitac_hw.calibration.session import Session, SessionConfig, staircase
+from vitac_hw.calibration.plan import SessionConfig, staircase
+from vitac_hw.calibration.session import Session
 from vitac_hw.pad.physics import PadParams
 
 CLI = [str(Path(sys.executable).parent / "vitac-hw")]

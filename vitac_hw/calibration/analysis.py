@@ -22,24 +22,22 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vitac_hw.calibration.coverage import FULL_COVER, block_response_ratio, by_press, tip_share
 from vitac_hw.calibration.fit import Press, UnitFit, fit_units, hysteresis, pad_shape
 from vitac_hw.calibration.normalize import (
     block_sums,
     coefficient_of_variation,
     conductance_us,
-    delta_conductance_us,
     drift_shift,
     estimate_adc_shift,
     find_dead,
     log_response,
     naive_conductance_us,
 )
+from vitac_hw.calibration.plan import Point, SessionConfig
 from vitac_hw.calibration.record import Calibration
-from vitac_hw.calibration.session import Point, SessionConfig
 from vitac_hw.pad.design import load_design
-from vitac_hw.sim.indenter import tip_footprint
 
-FULL_COVER = 0.98        # a unit counts as under the tip when it carries 98 % of a fully covered cell's force
 SHIFT_MIN_FORCE_N = 6.0  # presses heavy enough to dim their line measurably fix the ADC offset
 GAIN_MIN_FORCE_N = 0.04  # per-unit block force below which a gain sample is mostly noise
 
@@ -57,49 +55,12 @@ class Analysis:
     metrics: dict = field(default_factory=dict)
 
 
-def tip_share(tips: list[list[float]], rows: int, cols: int, pitch: float) -> np.ndarray:
-    """Share of the gauge force each unit carries under the mounted tips (sum over tips of unit-force maps)."""
-    out = np.zeros((rows, cols))
-    for r, c, radius in tips:
-        out += tip_footprint(r, c, radius, rows, cols, pitch)
-    return out / max(len(tips), 1)
-
-
-def _by_press(points: list[Point]) -> dict[int, list[Point]]:
-    out: dict[int, list[Point]] = {}
-    for p in points:
-        out.setdefault(p.press, []).append(p)
-    return out
-
-
-def block_response_ratio(points: list[Point], rows: int, cols: int, config: SessionConfig,
-                         pitch: float | None = None) -> np.ndarray:
-    """Each unit's best response to the heaviest block load over the typical covered unit (NaN: never covered)."""
-    pitch = pitch or load_design().pitch_mm
-    best = np.full((rows, cols), np.nan)
-    heaviest = max(config.loads)
-    for pts in _by_press(points).values():
-        base = next(p for p in pts if p.level == -1)
-        for p in pts:
-            if p.level < 0 or p.target_n != heaviest:
-                continue
-            share = tip_share(p.tips, rows, cols, pitch)
-            covered = share >= FULL_COVER * share.max()
-            delta = delta_conductance_us(p.counts, base.counts)
-            typical = np.median(delta[covered])
-            if typical <= 0:
-                continue
-            ratio = np.where(covered, delta / typical, np.nan)
-            best = np.fmax(best, ratio)
-    return best
-
-
 def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) -> Analysis:
     """Fit everything from the captured points; ``truth`` (a sim rig's PadParams) adds the error figures."""
     # host-side tare: the gauge's reading with nothing on it, averaged over every no-load capture
     tare = float(np.median([p.force_n for p in points if p.level == -1]))
     points = [replace(p, force_n=p.force_n - tare) for p in points]
-    presses = _by_press(points)
+    presses = by_press(points)
     ref = presses[0][0]
     rows, cols = ref.counts.shape
     pitch = load_design().pitch_mm

@@ -17,19 +17,21 @@ are kept; an uninterrupted run and a resumed one therefore give the same calibra
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import time
 import urllib.parse
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import serial
 
 from vitac_hw import protocol as P
+from vitac_hw.calibration.coverage import block_response_ratio
+from vitac_hw.calibration.normalize import find_dead
+from vitac_hw.calibration.plan import Point, SessionConfig
 from vitac_hw.codec import Ack, Decoder, ErrorReply
 from vitac_hw.errors import UserError
 from vitac_hw.gauges import GaugeError, open_gauge
@@ -40,53 +42,6 @@ SETTLE_FORCE_N = 0.01      # gauge steadiness: peak-to-peak within 2 x max(this,
 SETTLE_FORCE_REL = 0.01
 HUMAN_TARGET_REL = 0.15    # a tech holding a manual stand is close enough within 15 % of the target
 STALL_S = 30.0             # an unattended stand that cannot hold a steady force this long is broken
-
-
-@dataclass
-class SessionConfig:
-    """Everything that defines a session; the journal refuses to resume under different settings."""
-
-    pad: str
-    port: str
-    gauge: str
-    units: int = 10
-    presses: int = 3
-    unit_forces: list[float] = field(default_factory=lambda: [
-        0.1, 0.16, 0.25, 0.4, 0.63, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0,
-        6.5, 7.0, 7.5, 8.0, 8.5, 9.0, 9.5, 10.0, 10.5, 11.0, 11.5, 12.0])
-    unload_forces: list[float] = field(default_factory=lambda: [10.0, 8.0, 6.0, 4.0, 3.0, 2.0, 1.0])
-    check_forces: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
-    loads: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0, 11.0])
-    check_load: float = 11.0
-    block: int = 2
-    unit_tip_diameter_mm: float = 1.5
-    block_tip_area_mm2: float = 176.7
-    crosstalk: bool = True
-    ramp_s: float = 0.3
-    settle_s: float = 0.3
-    capture_s: float = 0.4
-    baseline_s: float = 3.0
-    press_baseline_s: float = 0.2
-    preload_n: float = 0.1       # every unit press first holds this force ...
-    preload_s: float = 6.0       # ... this long, so the film's creep has settled before any capture
-    crosstalk_hold_s: float = 8.0
-    crosstalk_capture_s: float = 2.0
-    period_ms: float = 20.0
-    precise: bool = True
-    baud: int = 2_000_000
-
-    def digest(self) -> str:
-        """Fingerprint of the session plan. Ports are left out: a board may come back on another
-        device after a replug; a journal from another (simulated) pad is caught on replay instead."""
-        plan = {k: v for k, v in asdict(self).items() if k not in ("port", "gauge")}
-        return hashlib.sha256(json.dumps(plan, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def staircase(points: int, top_n: float = 12.0) -> list[float]:
-    """Loading levels for a unit press: log-spaced up to 3 N, then even steps to ``top_n`` (the knee needs them)."""
-    n_log = max(points // 3, 2)
-    levels = np.r_[np.geomspace(0.1, 3.0, n_log), np.linspace(3.0, top_n, points - n_log + 1)[1:]]
-    return [round(float(f), 3) for f in levels]
 
 
 def is_sim(url: str) -> bool:
@@ -197,37 +152,6 @@ class HumanOperator:
 
     def release(self) -> None:
         self.console.print("  lift the tip off the pad")
-
-
-@dataclass
-class Point:
-    """One captured point: mean frame and mean gauge force over the capture window."""
-
-    press: int
-    step: str
-    tag: str
-    level: int              # -1 for the no-load baseline of the press
-    target_n: float
-    force_n: float
-    force_sd_n: float
-    t_s: float
-    counts: np.ndarray      # (rows, cols) mean counts
-    counts_sd: np.ndarray   # (rows, cols) std over the window
-    rejected: int
-    tips: list[list[float]]
-
-    def to_json(self) -> str:
-        d = asdict(self)
-        d["counts"] = self.counts.tolist()
-        d["counts_sd"] = self.counts_sd.tolist()
-        return json.dumps(d, separators=(",", ":"))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Point:
-        d = dict(d)
-        d["counts"] = np.asarray(d["counts"], float)
-        d["counts_sd"] = np.asarray(d["counts_sd"], float)
-        return cls(**d)
 
 
 class Journal:
@@ -412,9 +336,6 @@ class Session:
 
     def _alive_from_blocks(self) -> np.ndarray:
         """Units that answered the heaviest block load: where to characterize (dead lines are avoided)."""
-        from vitac_hw.calibration.analysis import block_response_ratio
-        from vitac_hw.calibration.normalize import find_dead
-
         ratio = block_response_ratio([p for p in self.points if p.step == "blocks"], self.rows, self.cols,
                                      self.config)
         dead, _, _ = find_dead(ratio)

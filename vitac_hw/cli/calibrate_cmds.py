@@ -55,8 +55,9 @@ def calibrate(
     On sim:// it runs unattended and adds the errors against the simulated pad's truth.
     """
     from vitac_hw.calibration.analysis import analyze
+    from vitac_hw.calibration.plan import SessionConfig, staircase
     from vitac_hw.calibration.record import PADS_DIR, validate_pad_name
-    from vitac_hw.calibration.session import Session, SessionConfig, is_sim, staircase
+    from vitac_hw.calibration.session import Session, is_sim
 
     try:
         validate_pad_name(pad)

@@ -49,9 +49,10 @@ volatile uint16_t tx_tail;             /* the UART's position: advanced by tx_ki
 volatile uint16_t tx_reserved;         /* bytes promised to the ring: committed frames and replies */
 uint16_t tx_limit;                     /* the interrupt chains a frame while tx_reserved - tx_tail <= this */
 
-static volatile uint8_t rx_ring[RX_RING];
-static volatile uint8_t rx_head;
-static uint8_t rx_tail;
+/* Receive ring: the UART receive interrupt (adc_isr.S) writes, the main loop parses. */
+volatile uint8_t rx_ring[RX_RING];
+volatile uint8_t rx_head;
+volatile uint8_t rx_tail;
 
 /* Samples: ADC interrupt writes, main loop packs. */
 /* Samples: ADC interrupt writes, main loop packs. [0] low bytes, [1] high bytes; shared
@@ -224,9 +225,9 @@ static void start_run(void)
     tx_reserved += frame_bytes;
     uint8_t single = (uint16_t)n_rows * n_cols == 1;
     adc_state = single ? ADC_LAST : ADC_RUNNING;
-    frame_started();
     uint8_t t0 = TCNT0;
     ADCSRA = (uint8_t)(adcsra_run | _BV(ADSC) | (single ? 0 : _BV(ADATE)));
+    frame_started();
     if (!single) {
         /* The conversion starts on the next ADC clock edge; its S/H is 1.5 clocks later. */
         uint8_t wait = (uint8_t)(sh_wait + (1u << (adcsra_run & 7)) + 4);
@@ -240,20 +241,18 @@ static void start_run(void)
         cur_r = r;
         cur_c = c;
     }
+    if (!single && cur_r == n_rows - 1) {
+        /* already on the last line: push the chain's one to its end ahead of the wrap, as the
+         * ADC interrupt does on reaching the last line (the latched outputs do not change) */
+        for (uint8_t k = wrap_clocks; --k;) {
+            SR_CLOCK_PORT |= _BV(SR_CLOCK_BIT);
+            SR_CLOCK_PORT &= ~_BV(SR_CLOCK_BIT);
+        }
+    }
     sei();
 }
 
 /* ---- UART ---------------------------------------------------------------------------- */
-
-ISR(USART_RX_vect)
-{
-    uint8_t b = UDR0;
-    uint8_t h = rx_head;
-    if ((uint8_t)(h - rx_tail) < RX_RING) {  /* else the byte is lost, as on any full UART */
-        rx_ring[h & (RX_RING - 1)] = b;
-        rx_head = (uint8_t)(h + 1);
-    }
-}
 
 /* Transmission overlaps the conversions without a UART interrupt: the ADC interrupt sends one
  * byte per conversion (adc_isr.S) and the main loop calls tx_kick between and while packing
@@ -328,7 +327,21 @@ static void service_frames(void)
     while (n) {
         uint8_t whole = p.n == 0 && n >= 4 && (w & (TX_RING - 1)) <= TX_RING - 5;
         if ((uint8_t)(sample_head - t) < (whole ? 4 : 1)) {
+            if (adc_state == ADC_IDLE && t == sample_head) {
+                /* The run ended short of this frame: a conversion interrupt was lost (interrupts
+                 * held off for a whole conversion). Complete the frame with zero samples rather
+                 * than wait forever; the host sees a frame of zeros, never a hang. */
+                samples[0][t & 0xFF] = 0;
+                samples[1][t & 0xFF] = 0;
+                sample_head = (uint8_t)(t + 1);
+                continue;
+            }
             tx_kick();
+            if (!have_pending && rx_tail != rx_head) {  /* parse commands while waiting, so a */
+                parser_push(&parser, rx_ring[rx_tail & (RX_RING - 1)]);  /* flood of garbage */
+                rx_tail++;                                                /* cannot overflow */
+                have_pending = parser_next(&parser, &pending);
+            }
             continue;
         }
         if (whole) {

@@ -61,12 +61,16 @@
 /* store result j (ADCL first: simavr, like the chip, freezes the pair on that read) */
 .macro STORE_SAMPLE
 #ifdef BUG_LATE_READ
-    /* Bug model: read the result only after the next conversion has completed. */
-    ldi  r23, 250
+    /* Bug model: every eighth result is read only after the next conversion has completed. */
+    lds  r24, sample_head
+    andi r24, 7
+    brne 3f
+    ldi  r23, 200
 2:  in   r24, _SFR_IO_ADDR(TCNT0)
     sub  r24, r25
     cp   r24, r23
     brlo 2b
+3:
 #endif
     lds  r24, ADCL
     lds  r30, sample_head
@@ -143,6 +147,8 @@ kick:                                      /* a second byte if the ring has one:
 9:  lds  r24, UCSR0A
     sbrc r24, UDRE0
     rjmp 10f
+    sbrc r24, RXC0                         /* a received byte waits: give way to its interrupt */
+    rjmp done
     in   r24, _SFR_IO_ADDR(TCNT0)
     sub  r24, r25
     cpi  r24, KICK_WAIT_MAX
@@ -183,18 +189,29 @@ line_end:
     lds  r31, n_rows
     cp   r30, r31
     brsh wrap
-    sts  cur_r, r30                        /* next line: one clock moves the chain's one */
-    clr  r30
+    sts  cur_r, r30                        /* next line: one clock moves the chain's one; the */
+    clr  r30                               /* outputs change only at the latch, after the S/H */
     MUX_VALUE
+#ifndef BUG_WRONG_LINE
+    CLOCK
+#endif
     WAIT_SH
-#ifdef BUG_WRONG_LINE
-    LATCH                                  /* bug model: latch before the clock, outputs lag a line */
-    CLOCK
-#else
-    CLOCK
     LATCH
+#ifdef BUG_WRONG_LINE
+    CLOCK                                  /* bug model: clock after the latch, outputs lag a line */
 #endif
     out  _SFR_IO_ADDR(MUX_SEL_PORT), r30
+    lds  r24, cur_r                        /* now on the last line? then push the chain's one on */
+    inc  r24                               /* to its end already (the outputs keep it latched), so */
+    lds  r31, n_rows                       /* the wrap to line 0 needs a single clock */
+    cp   r24, r31
+    brne 12f
+    lds  r24, wrap_clocks
+11: dec  r24
+    breq 12f
+    CLOCK
+    rjmp 11b
+12:
     rjmp store
 
 stop_run:
@@ -213,26 +230,29 @@ wrap:                                      /* chain another frame? the main loop
     sts  cur_r, r24
     clr  r30
     MUX_VALUE
-    WAIT_SH
-    lds  r24, wrap_clocks                  /* push the old one out of the chain, a 1 in at QA */
-3:  dec  r24
-    breq 4f
-    CLOCK
-    rjmp 3b
-4:
 #ifdef BUG_WRONG_LINE
-    LATCH
+    WAIT_SH
+    LATCH                                  /* bug model: latch before the clock, outputs lag a line */
 #endif
-    sbi  _SFR_IO_ADDR(SR_DATA_PORT), SR_DATA_BIT
+    sbi  _SFR_IO_ADDR(SR_DATA_PORT), SR_DATA_BIT  /* the old one leaves the chain, a 1 enters QA */
     CLOCK
     cbi  _SFR_IO_ADDR(SR_DATA_PORT), SR_DATA_BIT
 #ifndef BUG_WRONG_LINE
+    WAIT_SH
     LATCH
 #endif
     out  _SFR_IO_ADDR(MUX_SEL_PORT), r30
     STORE_SAMPLE
-    lds  r24, TCNT1L                       /* the new frame starts with the next conversion */
+    in   r23, _SFR_IO_ADDR(TCNT0)          /* the new frame starts one conversion after the one */
+    sub  r23, r25                          /* that began as this interrupt was entered: Timer1 at */
+    lsr  r23                               /* entry (t0, 8 cycles a tick) plus conv_ticks */
+    lsr  r23
+    lsr  r23
+    lds  r24, TCNT1L
     lds  r25, TCNT1H
+    sub  r24, r23
+    ldi  r23, 0
+    sbc  r25, r23
     lds  r23, conv_ticks
     add  r24, r23
     ldi  r23, 0
@@ -257,3 +277,39 @@ wrap:                                      /* chain another frame? the main loop
     sts  tx_reserved+1, r25
     sts  tx_reserved, r24
     rjmp kick
+
+/* UART byte received: into the receive ring (dropped if full, as a real full UART would).
+ * In assembly because at 2 Mbaud a host can send a byte every 80 cycles: the C version took
+ * 63 cycles and, having priority over the ADC interrupt, starved it during a burst. */
+#define RX_RING 128
+    .section .text.rx_isr, "ax", @progbits
+    .global USART_RX_vect
+USART_RX_vect:
+    push r24
+    in   r24, _SFR_IO_ADDR(SREG)
+    push r24
+    push r25
+    push r30
+    push r31
+    lds  r24, UDR0
+    lds  r30, rx_head
+    lds  r25, rx_tail
+    mov  r31, r30
+    sub  r31, r25
+    cpi  r31, RX_RING
+    brsh 1f
+    mov  r25, r30
+    inc  r25
+    sts  rx_head, r25
+    andi r30, RX_RING - 1
+    ldi  r31, 0
+    subi r30, lo8(-(rx_ring))
+    sbci r31, hi8(-(rx_ring))
+    st   Z, r24
+1:  pop  r31
+    pop  r30
+    pop  r25
+    pop  r24
+    out  _SFR_IO_ADDR(SREG), r24
+    pop  r24
+    reti

@@ -1,0 +1,221 @@
+"""The real firmware on the simavr board: frames equal the injected maps, commands work through
+garbage, broken builds get caught, and the pure-Python board agrees with it.
+
+Expected values are independent of the firmware: adc_code() of the maps we inject (the
+ATmega's conversion), the host encoders, and the harness's own cycle counts."""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import require_tool
+
+from vitac_hw import protocol as P
+from vitac_hw.codec import Ack, decode_bytes
+from vitac_hw.firmware.build import build_firmware, build_harness
+from vitac_hw.firmware.simboard import run_board
+from vitac_hw.pad.physics import adc_code
+
+ADC_RATE = {"fast": 1e6 / (13 * 256), "precise": 250e3 / (13 * 256)}
+
+
+@pytest.fixture(scope="module")
+def harness():
+    require_tool("avr-gcc", "avr-size", "make", "cc")
+    return build_harness()
+
+
+@pytest.fixture(scope="module")
+def fw(harness):
+    return build_firmware(2_000_000)
+
+
+def _maps(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random maps, with the quantization edges in them: exact code boundaries, 0 and full scale."""
+    maps = rng.uniform(0.0, 1.0, (n, 16, 16))
+    maps[0] = rng.integers(0, 1024, (16, 16)) / 1024.0          # v exactly on a code boundary
+    maps[1] = np.nextafter(rng.integers(1, 1024, (16, 16)) / 1024.0, 0)  # just below one
+    maps[2, :8] = 0.0
+    maps[2, 8:] = 1.0
+    return maps
+
+
+def _frames(run):
+    dec = decode_bytes(run.tx)
+    return dec, dec.batch
+
+
+@pytest.mark.parametrize("mode", ["fast", "precise"])
+def test_frames_equal_injected_maps(fw, harness, mode):
+    rng = np.random.default_rng(7 if mode == "fast" else 8)
+    maps = _maps(rng, 97)
+    frames = 1000
+    host = [(0.002, P.cmd_set_mode(P.Mode.PRECISE if mode == "precise" else P.Mode.FAST)), (0.003, P.cmd_start())]
+    run = run_board(fw.elf, 0.004 + (frames + 3) / (0.9 * ADC_RATE[mode]), maps, host, harness=harness)
+    dec, got = _frames(run)
+    n = len(got)
+    assert n >= frames
+    assert dec.counters.crc_errors == 0 and dec.counters.dropped == 0
+    expect = adc_code(maps[np.arange(n) % len(maps)])
+    bad = np.flatnonzero((got.samples != expect).reshape(n, -1).any(axis=1))
+    assert bad.size == 0, f"{bad.size} frames differ from the injected maps, first {bad[:5]}"
+    assert np.all(np.diff(got.seq.astype(int)) == 1)
+    assert np.all(got.flags & P.FLAG_PRECISE == (P.FLAG_PRECISE if mode == "precise" else 0))
+    assert run.faults == {"unsettled": 0, "multi_line": 0}
+    assert run.summary["min_settle_cycles"] >= run.summary["settle_cycles"]
+    # board_us is the board's own clock: its steps match the simulated time between frame starts
+    starts_us = run.frame_start_s[:n] * 1e6
+    assert np.abs(np.diff(got.board_us.astype(np.int64)) - np.diff(starts_us)).max() <= 4.0
+    # frames follow each other at the ADC's pace, whatever the readings
+    period = np.median(np.diff(run.frame_start_s[:n]))
+    assert period == pytest.approx(1 / ADC_RATE[mode], rel=0.01)
+
+
+def test_commands_and_garbage_keep_frames_valid(fw, harness):
+    rng = np.random.default_rng(3)
+    maps = _maps(rng, 31)
+    bad_crc = bytearray(P.cmd_info())
+    bad_crc[-2] ^= 0x55
+    noise = bytes(b for b in rng.integers(0, 256, 300, dtype=np.uint8).tobytes() if b != 0xA5)
+    script = [
+        (0.002, P.cmd_start()),
+        (0.010, noise[:40]),
+        (0.015, bytes(bad_crc)),
+        (0.020, P.encode_message(0x42, b"??")),
+        (0.025, P.encode_message(P.MsgType.START, b"\x01")),
+        (0.030, P.encode_message(P.MsgType.SET_MODE, struct.pack("<BI", 9, 0))),
+        (0.035, noise[40:80] + P.cmd_info()),
+        (0.050, P.cmd_set_mode(P.Mode.PRECISE)),
+        (0.080, P.cmd_stop()),
+    ]
+    run = run_board(fw.elf, 0.110, maps, script, harness=harness)
+    dec, got = _frames(run)
+    replies = [m for m in dec.replies]
+    kinds = [(type(m).__name__, getattr(m, "cmd_type", None), getattr(m, "code", None)) for m in replies]
+    assert kinds == [
+        ("Ack", P.MsgType.START, None),
+        ("ErrorReply", 0, P.ErrorCode.BAD_CRC),
+        ("ErrorReply", 0x42, P.ErrorCode.UNKNOWN_TYPE),
+        ("ErrorReply", P.MsgType.START, P.ErrorCode.BAD_LENGTH),
+        ("ErrorReply", P.MsgType.SET_MODE, P.ErrorCode.BAD_VALUE),
+        ("Info", None, None),
+        ("Ack", P.MsgType.SET_MODE, None),
+        ("Ack", P.MsgType.STOP, None),
+    ]
+    info = replies[5]
+    assert info.streaming and info.mode == P.Mode.FAST and info.baud == 2_000_000 and info.protocol == 1
+    assert dec.counters.crc_errors == 0 and dec.counters.dropped == 0
+    n = len(got)
+    assert n > 12
+    expect = adc_code(maps[np.arange(n) % len(maps)])
+    assert np.array_equal(got.samples, expect)
+    precise = (got.flags & P.FLAG_PRECISE) != 0
+    assert precise.any() and not precise[:10].any()
+    # STOP: its ACK is the last message; no frame starts after it
+    stop_at = run.tx.rindex(P.reply_ack(P.MsgType.STOP))
+    assert run.tx[stop_at:] == P.reply_ack(P.MsgType.STOP)
+
+
+def test_identity_goes_to_eeprom_and_sets_geometry(fw, harness):
+    rng = np.random.default_rng(5)
+    maps = rng.uniform(0, 1, (13, 16, 16))
+    script = [(0.002, P.cmd_set_identity(0xC0FFEE11, "finger-L3", 9, 12)), (0.004, P.cmd_info()),
+              (0.006, P.cmd_start())]
+    run = run_board(fw.elf, 0.060, maps, script, harness=harness)
+    dec, got = _frames(run)
+    assert isinstance(dec.replies[0], Ack) and dec.replies[0].cmd_type == P.MsgType.SET_IDENTITY
+    info = dec.replies[1]
+    assert (info.serial, info.pad_id, info.rows, info.cols) == (0xC0FFEE11, "finger-L3", 9, 12)
+    n = len(got)
+    assert got.samples.shape[1:] == (9, 12) and n > 20
+    assert np.array_equal(got.samples, adc_code(maps[np.arange(n) % 13][:, :9, :12]))
+
+
+def test_period_paces_frames(fw, harness):
+    maps = np.full((1, 16, 16), 0.5)
+    script = [(0.002, P.cmd_set_mode(P.Mode.FAST, 20_000)), (0.003, P.cmd_start())]
+    run = run_board(fw.elf, 0.25, maps, script, harness=harness)
+    _, got = _frames(run)
+    assert 11 <= len(got) <= 13
+    assert np.median(np.diff(got.board_us.astype(np.int64))) == pytest.approx(20_000, abs=20)
+
+
+@pytest.mark.parametrize("define, mode", [("BUG_EARLY_MUX", P.Mode.PRECISE), ("BUG_LATE_READ", P.Mode.FAST),
+                                          ("BUG_WRONG_LINE", P.Mode.FAST), ("BUG_WRONG_CHANNEL", P.Mode.FAST)])
+def test_broken_firmware_gets_wrong_frames(harness, define, mode):
+    """A firmware that switches before the S/H, reads late, drives the wrong line or reads the wrong
+    channel must not pass: the harness samples the board state at the real S/H instant."""
+    bad = build_firmware(2_000_000, (define,))
+    maps = np.random.default_rng(9).uniform(0, 1, (8, 16, 16))
+    run = run_board(bad.elf, 0.08, maps, [(0.002, P.cmd_set_mode(mode)), (0.003, P.cmd_start())], harness=harness)
+    _, got = _frames(run)
+    assert got is not None and len(got) >= 3
+    n = len(got)
+    wrong = (got.samples != adc_code(maps[np.arange(n) % 8])).reshape(n, -1).mean(axis=1)
+    least = 0.1 if define == "BUG_LATE_READ" else 0.5  # the late-read model delays every eighth read
+    assert wrong.min() > least, f"{define}: only {wrong.min():.0%} of a frame's samples were wrong"
+
+
+def test_python_board_conforms_to_the_firmware(fw, harness):
+    """The pure-Python simulated board and the firmware on simavr agree on the same noise-free maps."""
+    from vitac_hw.sim.board import SimBoard
+    from vitac_hw.sim.rig import SimRig
+
+    frames = 40
+    board_rig = SimRig("conformance", seed=11, clock="virtual")
+    board = SimBoard(board_rig, noise=False)
+    board.receive(P.cmd_start(), 0.0)
+    board.advance_to(frames * board.frame_period_s() + 1e-9)
+    py = decode_bytes(bytes(board.out)).batch
+    assert len(py) == frames
+    # the same pad seen at the same instants (a second rig with the same seed keeps the model's state equal)
+    twin = SimRig("conformance-twin", seed=11, clock="virtual")
+    t = py.board_us / 1e6
+    maps = np.stack([twin.model.voltages(twin.forces(ti), ti) for ti in t])
+    assert maps.max() > 0.05, "the demo press should load the pad"
+    run = run_board(fw.elf, 0.004 + (frames + 2) / 270, maps, [(0.003, P.cmd_start())], harness=harness)
+    _, hw = _frames(run)
+    assert len(hw) >= frames
+    assert np.array_equal(hw.samples[:frames], py.samples)
+
+
+def test_build_fails_when_the_firmware_does_not_fit(harness, tmp_path):
+    fw_ok = build_firmware(1_000_000)
+    assert 0 < fw_ok.flash_bytes <= 30 * 1024 and 0 < fw_ok.ram_bytes <= 1792
+    proc = subprocess.run(["make", "-C", str(fw_ok.elf.parents[2]), f"BUILD={tmp_path}", "FLASH_MAX=1000"],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "does not fit" in proc.stdout + proc.stderr
+    assert not (tmp_path / "vitac_hw.elf").exists()
+
+
+def _cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "vitac_hw", *args], capture_output=True, text=True, env=env)
+
+
+def test_bench_json_contract(harness):
+    proc = _cli("firmware", "bench", "--json", "--frames", "20")
+    assert proc.returncode == 0, proc.stderr
+    runs = json.loads(proc.stdout)["runs"]
+    assert {(r["mode"], r["baud"]) for r in runs} == {(m, b) for m in ("fast", "precise")
+                                                     for b in (1_000_000, 2_000_000)}
+    for r in runs:
+        assert r["mismatches"] == 0 and r["frames"] >= 20
+        assert 0 < r["fps"] <= r["bound_fps"] * 1.001
+
+
+def test_flash_errors_are_one_line(tmp_path):
+    hex_path = tmp_path / "fw.hex"
+    hex_path.write_text(":00000001FF\n")
+    proc = _cli("firmware", "flash", "--port", str(tmp_path / "no-such-tty"), "--hex", str(hex_path))
+    if proc.returncode != 2 or "avrdude not found" in proc.stderr:
+        require_tool("avrdude")
+    assert proc.returncode == 2 and "does not exist" in proc.stderr and "Traceback" not in proc.stderr
+    env = dict(os.environ, PATH=str(tmp_path))
+    proc = _cli("firmware", "flash", "--port", "/dev/null", "--hex", str(hex_path), env=env)
+    assert proc.returncode == 2 and "avrdude not found" in proc.stderr and "Traceback" not in proc.stderr

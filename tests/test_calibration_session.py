@@ -27,7 +27,7 @@ from vitac_hw.calibration.session import Session
 from vitac_hw.pad.physics import PadParams
 
 CLI = [str(Path(sys.executable).parent / "vitac-hw")]
-TINY = ["--units", "2", "--presses", "1", "--points", "12", "--loads", "11"]
+TINY = ["--units", "2", "--presses", "1", "--check-presses", "1", "--points", "12", "--loads", "11"]
 
 
 def _cli(args: list[str], **kw) -> subprocess.CompletedProcess:
@@ -36,7 +36,7 @@ def _cli(args: list[str], **kw) -> subprocess.CompletedProcess:
 
 def test_full_session_meets_every_acceptance_figure(tmp_path):
     run = _cli(["calibrate", "t-full", "--port", "sim://t-full?seed=2&dead=1", "--gauge", "sim://gauge",
-                "--units", "4", "--json", "--out", str(tmp_path / "rec")])
+                "--json", "--out", str(tmp_path / "rec")])
     assert run.returncode == 0, run.stderr
     m = json.loads(run.stdout)
     truth = PadParams.from_seed(2, dead_lines=True)
@@ -80,8 +80,8 @@ def _calibrated_recording_matches_the_press_it_recorded(record: str, truth: PadP
 def test_dead_lines_are_always_flagged(seed, tmp_path):
     name = f"t-dead{seed}"
     cfg = SessionConfig(pad=name, port=f"sim://{name}?seed={seed}&dead=1", gauge="sim://gauge", units=1, presses=1,
-                        unit_forces=staircase(9), unload_forces=[], check_forces=[2.0, 5.0], loads=[11.0],
-                        check_load=11.0, crosstalk=False, preload_s=0.5)
+                        unit_forces=staircase(9), unload_forces=[], check_forces=[2.0, 5.0], check_presses=1,
+                        loads=[11.0], check_load=11.0, crosstalk=False, preload_s=0.5)
     points, ctx = Session(cfg, tmp_path).run()
     truth = ctx["rig"].params
     assert truth.dead_rows or truth.dead_cols
@@ -108,19 +108,26 @@ def _journal_lines(path: Path) -> int:
         return 0
 
 
-def test_killed_session_resumes_to_the_same_result(tmp_path):
-    port = "sim://t-kill?seed=5"
-    ref = _cli(["calibrate", "t-kill", "--port", port, "--gauge", "sim://gauge", *TINY, "--no-report", "--json",
-                "--out", str(tmp_path / "ref")])
-    assert ref.returncode == 0, ref.stderr
-    total = _journal_lines(tmp_path / "ref" / "session" / "journal.jsonl")
+RESUME_ARGS = ["--gauge", "sim://gauge", *TINY, "--no-report", "--json"]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """An uninterrupted tiny session of pad t-res (seed 5): what every resumed run must reproduce."""
+    out = tmp_path_factory.mktemp("ref")
+    run = _cli(["calibrate", "t-res", "--port", "sim://t-res?seed=5", *RESUME_ARGS, "--out", str(out)])
+    assert run.returncode == 0, run.stderr
+    return out
+
+
+def test_killed_session_resumes_to_the_same_result(reference, tmp_path):
+    port = "sim://t-res?seed=5"
+    total = _journal_lines(reference / "session" / "journal.jsonl")
     out = tmp_path / "cut"
     journal = out / "session" / "journal.jsonl"
-    rng = random.Random()
-    cuts = sorted(rng.sample(range(5, total - 5), 2))
+    cuts = sorted(random.Random().sample(range(5, total - 5), 2))
     for cut, sig in zip(cuts, (signal.SIGKILL, signal.SIGINT), strict=True):
-        proc = subprocess.Popen(CLI + ["calibrate", "t-kill", "--port", port, "--gauge", "sim://gauge", *TINY,
-                                       "--no-report", "--json", "--out", str(out)],
+        proc = subprocess.Popen(CLI + ["calibrate", "t-res", "--port", port, *RESUME_ARGS, "--out", str(out)],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 120
         while _journal_lines(journal) < cut and proc.poll() is None and time.monotonic() < deadline:
@@ -131,24 +138,20 @@ def test_killed_session_resumes_to_the_same_result(tmp_path):
         assert "Traceback" not in err
     with journal.open("a") as fh:          # a crash mid-write leaves half a line
         fh.write('{"type":"point","press":')
-    done = _cli(["calibrate", "t-kill", "--port", port, "--gauge", "sim://gauge", *TINY, "--no-report", "--json",
-                 "--out", str(out)])
+    done = _cli(["calibrate", "t-res", "--port", port, *RESUME_ARGS, "--out", str(out)])
     assert done.returncode == 0, done.stderr
-    assert _record(out) == _record(tmp_path / "ref"), f"cuts at journal lines {cuts}"
+    assert _record(out) == _record(reference), f"cuts at journal lines {cuts}"
 
 
-def test_unplugged_board_loses_nothing_and_resume_matches(tmp_path):
-    args = ["--gauge", "sim://gauge", *TINY, "--no-report", "--json"]
-    ref = _cli(["calibrate", "t-plug", "--port", "sim://t-plug?seed=9", *args, "--out", str(tmp_path / "ref")])
-    assert ref.returncode == 0, ref.stderr
-    cut = _cli(["calibrate", "t-plug", "--port", "sim://t-plug?seed=9&unplug_after=60&unplug_for=9999", *args,
-                "--out", str(tmp_path / "cut")])
+def test_unplugged_board_loses_nothing_and_resume_matches(reference, tmp_path):
+    cut = _cli(["calibrate", "t-res", "--port", "sim://t-res?seed=5&unplug_after=60&unplug_for=9999", *RESUME_ARGS,
+                "--out", str(tmp_path)])
     assert cut.returncode == 2 and "unplugged" in cut.stderr and "resume" in cut.stderr
     assert len(cut.stderr.strip().splitlines()) == 1
-    assert _journal_lines(tmp_path / "cut" / "session" / "journal.jsonl") > 10
-    done = _cli(["calibrate", "t-plug", "--port", "sim://t-plug?seed=9", *args, "--out", str(tmp_path / "cut")])
+    assert _journal_lines(tmp_path / "session" / "journal.jsonl") > 10
+    done = _cli(["calibrate", "t-res", "--port", "sim://t-res?seed=5", *RESUME_ARGS, "--out", str(tmp_path)])
     assert done.returncode == 0, done.stderr
-    assert _record(tmp_path / "cut") == _record(tmp_path / "ref")
+    assert _record(tmp_path) == _record(reference)
 
 
 def test_resume_on_another_pad_or_other_settings_is_refused(tmp_path):

@@ -13,6 +13,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 
+def staircase(points: int, top_n: float = 12.0) -> list[float]:
+    """Loading levels for a unit press: log-spaced up to 3 N, then even steps to ``top_n`` (the knee needs them)."""
+    n_log = max(points // 3, 2)
+    levels = np.r_[np.geomspace(0.1, 3.0, n_log), np.linspace(3.0, top_n, points - n_log + 1)[1:]]
+    return [round(float(f), 3) for f in levels]
+
+
 @dataclass
 class SessionConfig:
     """Everything that defines a session; the journal refuses to resume under different settings."""
@@ -21,10 +28,9 @@ class SessionConfig:
     port: str
     gauge: str
     units: int = 10
-    presses: int = 3
-    unit_forces: list[float] = field(default_factory=lambda: [
-        0.1, 0.16, 0.25, 0.4, 0.63, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0,
-        6.5, 7.0, 7.5, 8.0, 8.5, 9.0, 9.5, 10.0, 10.5, 11.0, 11.5, 12.0])
+    presses: int = 6          # many short presses: the film's press-to-press scatter averages out
+    unit_forces: list[float] = field(default_factory=lambda: staircase(14))
+    check_presses: int = 2
     unload_forces: list[float] = field(default_factory=lambda: [10.0, 8.0, 6.0, 4.0, 3.0, 2.0, 1.0])
     check_forces: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
     loads: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0, 11.0])
@@ -51,13 +57,6 @@ class SessionConfig:
         device after a replug; a journal from another (simulated) pad is caught on replay instead."""
         plan = {k: v for k, v in asdict(self).items() if k not in ("port", "gauge")}
         return hashlib.sha256(json.dumps(plan, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def staircase(points: int, top_n: float = 12.0) -> list[float]:
-    """Loading levels for a unit press: log-spaced up to 3 N, then even steps to ``top_n`` (the knee needs them)."""
-    n_log = max(points // 3, 2)
-    levels = np.r_[np.geomspace(0.1, 3.0, n_log), np.linspace(3.0, top_n, points - n_log + 1)[1:]]
-    return [round(float(f), 3) for f in levels]
 
 
 @dataclass

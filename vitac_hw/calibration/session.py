@@ -194,7 +194,10 @@ class Journal:
                 self.header = rec
             elif kind == "point":
                 rec.pop("type")
-                pending.setdefault(rec["press"], []).append(Point.from_dict(rec))
+                point = Point.from_dict(rec)
+                if point.level == -1:    # a press (re)starts with its baseline: drop a cut-short earlier try
+                    pending[point.press] = []
+                pending.setdefault(point.press, []).append(point)
             elif kind == "done":
                 complete.add(rec["press"])
         if self.header is None:
@@ -265,7 +268,7 @@ class Session:
         c = self.config
         blocks = (rows // c.block) * (cols // c.block)
         xt = min(4, c.units) if c.crosstalk else 0
-        return 1 + 2 * blocks + c.units * (c.presses + 1) + xt
+        return 1 + 2 * blocks + c.units * (c.presses + c.check_presses) + xt
 
     def run(self) -> tuple[list[Point], dict]:
         """Capture everything (resuming from the journal); returns the points and the context."""
@@ -318,9 +321,10 @@ class Session:
                 unload = [[f] for f in c.unload_forces] if k == c.presses - 1 else []
                 self._press_run("units", f"unit {r},{col} press {k + 1}", [(r, col, unit_r)],
                                 [[f] for f in c.unit_forces], unload=unload, preload=([c.preload_n], c.preload_s))
-        for r, col in units:
-            self._press_run("check", f"unit {r},{col}", [(r, col, unit_r)], [[f] for f in c.check_forces],
-                            preload=([c.preload_n], c.preload_s))
+        for k in range(c.check_presses):
+            for r, col in units:
+                self._press_run("check", f"unit {r},{col} check {k + 1}", [(r, col, unit_r)],
+                                [[f] for f in c.check_forces], preload=([c.preload_n], c.preload_s))
         for br, bc in blocks:
             tip = [(br * c.block + centre, bc * c.block + centre, block_r)]
             self._press_run("verify", f"block {br},{bc}", tip, [[c.check_load]])

@@ -35,9 +35,9 @@ def calibrate(
     workdir: Path = typer.Option(None, "--workdir", help="Session journal folder [default: OUT/session]."),
     fresh: bool = typer.Option(False, "--fresh", help="Discard the journal and start over."),
     units: int = typer.Option(10, "--units", min=1, max=64, help="Units to characterize, spread over the pad."),
-    presses: int = typer.Option(3, "--presses", min=1, max=10, help="Loading presses per characterized unit."),
-    points: int = typer.Option(None, "--points", min=8, max=64, help="Force levels per unit press, 0.1-12 N "
-                               "[default: 28]."),
+    presses: int = typer.Option(6, "--presses", min=1, max=12, help="Loading presses per characterized unit."),
+    levels: int = typer.Option(14, "--points", min=8, max=64, help="Force levels per unit press, 0.1-12 N."),
+    check_presses: int = typer.Option(2, "--check-presses", min=1, max=5, help="Held-out presses per unit."),
     loads: str = typer.Option("1,3,5,11", "--loads", help="Block-consistency loads (N), comma-separated."),
     check_load: float = typer.Option(None, "--check-load", help="Load of the verification pass [default: heaviest]."),
     crosstalk: bool = typer.Option(None, "--crosstalk/--no-crosstalk", help="Multi-contact cross-talk check (needs a "
@@ -48,8 +48,8 @@ def calibrate(
     """Characterize a pad with a force gauge and write its calibration record.
 
     Steps: no-load baseline; 8x8 block consistency at --loads with a 176.7 mm^2 round tip;
-    dead-unit and dead-line detection; unit characterization (0.1-12 N staircases, with an
-    unloading branch); held-out check presses; a verification pass over the blocks; the
+    dead-unit and dead-line detection; unit characterization (0.1-12 N staircases, the last
+    with an unloading branch); held-out check presses; a verification pass over the blocks; the
     cross-talk check; fit; record; report. Every captured point is journaled, so rerunning
     the same command after a crash, an unplugged gauge or Ctrl-C resumes.
     On sim:// it runs unattended and adds the errors against the simulated pad's truth.
@@ -69,10 +69,9 @@ def calibrate(
         fail("give --gauge: mark10:PORT, imada:PORT, or sim://gauge with a sim:// port")
     block_loads = _floats(loads, "--loads")
     sim = is_sim(port)
-    config = SessionConfig(pad=pad, port=port, gauge=gauge, units=units, presses=presses, loads=block_loads,
+    config = SessionConfig(pad=pad, port=port, gauge=gauge, units=units, presses=presses,
+                           unit_forces=staircase(levels), check_presses=check_presses, loads=block_loads,
                            check_load=check_load or max(block_loads), crosstalk=sim if crosstalk is None else crosstalk)
-    if points:
-        config.unit_forces = staircase(points)
     out = out or PADS_DIR / pad
     workdir = workdir or out / "session"
     t0 = time.monotonic()

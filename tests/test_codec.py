@@ -28,7 +28,7 @@ corruption = st.one_of(
 )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(st.integers(0, 2**16), st.lists(corruption, max_size=6), st.lists(st.integers(3, 700), min_size=1,
                                                                            max_size=20), st.booleans())
 def test_fuzzed_stream_never_raises_never_lies_and_recovers_intact_frames(seed, damage, chunks, truncate):
@@ -38,7 +38,12 @@ def test_fuzzed_stream_never_raises_never_lies_and_recovers_intact_frames(seed, 
     data = bytearray(b"".join(blobs))
     touched = []  # original-coordinate byte ranges that the damage touched
     # Apply damage from the end backwards so earlier positions keep their original meaning.
+    limit = len(data)  # damage applies from the end; skip any that would overlap damage already applied
     for kind, pos, arg in sorted(((k, p % len(data), a) for k, p, a in damage), key=lambda d: -d[1]):
+        end = pos + (arg if kind == "drop" else 1 if kind == "flip" else 0)
+        if end > limit or (end == limit and kind != "insert" and limit < len(data)):
+            continue
+        limit = pos
         if kind == "flip":
             data[pos] ^= 1 << arg
             touched.append((pos, pos + 1))

@@ -279,11 +279,13 @@ static void uart_xon(struct avr_irq_t *irq, uint32_t value, void *param)
         B.xoff = 0;
 }
 
+/* One character time of the board's UART as simavr models it (11 bits: it counts a parity
+ * bit): bytes cannot arrive faster than the receiver takes them off the line. */
 static uint64_t uart_byte_cycles(void)
 {
     uint32_t ubrr = B.avr->data[UBRR0L_ADDR];
     int u2x = (B.avr->data[UCSR0A_ADDR] >> 1) & 1;
-    return (uint64_t)10 * 8 * (ubrr + 1) * (u2x ? 1 : 2);
+    return (uint64_t)11 * 8 * (ubrr + 1) * (u2x ? 1 : 2);
 }
 
 /* Send the scripted host bytes one per character time, holding back while simavr says XOFF. */

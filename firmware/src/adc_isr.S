@@ -279,8 +279,9 @@ wrap:                                      /* chain another frame? the main loop
     rjmp kick
 
 /* UART byte received: into the receive ring (dropped if full, as a real full UART would).
- * In assembly because at 2 Mbaud a host can send a byte every 80 cycles: the C version took
- * 63 cycles and, having priority over the ADC interrupt, starved it during a burst. */
+ * In assembly, and it masks itself and re-enables interrupts at once: at 2 Mbaud a host can
+ * send a byte every 80-90 cycles, and as a higher-priority interrupt it would otherwise hold
+ * the ADC interrupt off long enough to switch the board after the next sample-and-hold. */
 #define RX_RING 128
     .section .text.rx_isr, "ax", @progbits
     .global USART_RX_vect
@@ -288,6 +289,10 @@ USART_RX_vect:
     push r24
     in   r24, _SFR_IO_ADDR(SREG)
     push r24
+    lds  r24, UCSR0B
+    andi r24, lo8(~(1 << RXCIE0))
+    sts  UCSR0B, r24
+    sei                                    /* from here the ADC interrupt may come first */
     push r25
     push r30
     push r31
@@ -309,6 +314,10 @@ USART_RX_vect:
 1:  pop  r31
     pop  r30
     pop  r25
+    cli
+    lds  r24, UCSR0B
+    ori  r24, (1 << RXCIE0)
+    sts  UCSR0B, r24
     pop  r24
     out  _SFR_IO_ADDR(SREG), r24
     pop  r24

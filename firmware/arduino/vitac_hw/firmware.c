@@ -93,6 +93,7 @@ static uint8_t have_pending;
 
 /* Frame being written. */
 static uint8_t writing;
+static uint8_t realign;  /* a frame was completed with zeros: realign samples before the next run */
 static uint16_t left;
 static uint16_t crc;
 static pack10_t pk;
@@ -254,23 +255,22 @@ static void start_run(void)
 
 /* ---- UART ---------------------------------------------------------------------------- */
 
-/* Transmission overlaps the conversions without a UART interrupt: the ADC interrupt sends one
- * byte per conversion (adc_isr.S) and the main loop calls tx_kick between and while packing
- * samples. A data-register-empty interrupt per byte cost about 60 of the 208 cycles of a
- * fast-mode conversion (simavr's UART has no transmit double buffer, so it asks for every
- * byte), and being of higher priority it delayed the ADC interrupt past the next
- * sample-and-hold; see docs/firmware.md. */
+/* Transmission overlaps the conversions without a UART interrupt: during a run the ADC
+ * interrupt sends up to two bytes per conversion (adc_isr.S); between runs the main loop sends.
+ * A data-register-empty interrupt per byte cost about 60 of the 208 cycles of a fast-mode
+ * conversion (simavr's UART has no transmit double buffer, so it asks for every byte), and
+ * being of higher priority it delayed the ADC interrupt past the next sample-and-hold. */
 static inline __attribute__((always_inline)) void tx_kick(void)
 {
-    if (!(UCSR0A & _BV(UDRE0)))
+    /* During a run the ADC interrupt owns the UART (two bytes per conversion at most); a kick
+     * here too would need interrupts off around the shared tail, which delayed that interrupt. */
+    if (adc_state != ADC_IDLE || !(UCSR0A & _BV(UDRE0)))
         return;
-    cli();
     uint16_t t = tx_tail;
     if (t != tx_head) {
         UDR0 = tx_ring[t & (TX_RING - 1)];
         tx_tail = t + 1;
     }
-    sei();
 }
 
 static inline __attribute__((always_inline)) void tx_publish(uint16_t head)
@@ -326,23 +326,29 @@ static void service_frames(void)
     pack10_t p = pk;
     while (n) {
         uint8_t whole = p.n == 0 && n >= 4 && (w & (TX_RING - 1)) <= TX_RING - 5;
-        if ((uint8_t)(sample_head - t) < (whole ? 4 : 1)) {
-            if (adc_state == ADC_IDLE && t == sample_head) {
+        uint8_t avail = (uint8_t)(sample_head - t);
+        if (avail < (whole ? 4 : 1)) {
+            if (adc_state != ADC_IDLE && !(ADCSRA & (_BV(ADSC) | _BV(ADIF))))
+                adc_state = ADC_IDLE;  /* no conversion running or pending: the run is over */
+            if (adc_state != ADC_IDLE) {
+                tx_kick();
+                if (!have_pending && rx_tail != rx_head) {  /* parse commands while waiting, so a */
+                    parser_push(&parser, rx_ring[rx_tail & (RX_RING - 1)]);  /* burst of garbage */
+                    rx_tail++;                                                /* cannot overflow */
+                    have_pending = parser_next(&parser, &pending);
+                }
+                continue;
+            }
+            whole = 0;
+            if (avail == 0) {
                 /* The run ended short of this frame: a conversion interrupt was lost (interrupts
                  * held off for a whole conversion). Complete the frame with zero samples rather
-                 * than wait forever; the host sees a frame of zeros, never a hang. */
+                 * than wait forever; the host sees one frame of zeros, never a hang. */
                 samples[0][t & 0xFF] = 0;
                 samples[1][t & 0xFF] = 0;
                 sample_head = (uint8_t)(t + 1);
-                continue;
+                realign = 1;
             }
-            tx_kick();
-            if (!have_pending && rx_tail != rx_head) {  /* parse commands while waiting, so a */
-                parser_push(&parser, rx_ring[rx_tail & (RX_RING - 1)]);  /* flood of garbage */
-                rx_tail++;                                                /* cannot overflow */
-                have_pending = parser_next(&parser, &pending);
-            }
-            continue;
         }
         if (whole) {
             /* a whole group at once: a third of the cycles of four single samples */
@@ -542,6 +548,12 @@ static void service_runs(void)
 {
     if (!streaming || adc_state != ADC_IDLE || (have_pending && needs_quiet(&pending)))
         return;
+    if (realign) {  /* after a frame was completed with zeros, start again aligned to frames */
+        if (writing || frames_written != frames_begun)
+            return;
+        sample_tail = sample_head;
+        realign = 0;
+    }
     if ((uint8_t)(sample_head - sample_tail) >= SAMPLE_BACKLOG_MAX)
         return;
     cli();

@@ -219,3 +219,20 @@ def test_flash_errors_are_one_line(tmp_path):
     env = dict(os.environ, PATH=str(tmp_path))
     proc = _cli("firmware", "flash", "--port", "/dev/null", "--hex", str(hex_path), env=env)
     assert proc.returncode == 2 and "avrdude not found" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_watchdog_resets_a_hung_board_and_flags_it(harness):
+    """A firmware that hangs after 5 frames is reset by the watchdog; its frames then carry the
+    watchdog flag until the host reads INFO."""
+    hung = build_firmware(2_000_000, ("BUG_HANG_AFTER=5",))
+    script = [(0.002, P.cmd_start()), (0.6, P.cmd_start()), (0.65, P.cmd_info())]
+    run = run_board(hung.elf, 0.7, np.full((1, 16, 16), 0.4), script, harness=harness)
+    dec, got = _frames(run)
+    assert run.summary["resets"] == 1 and dec.counters.resets == 1
+    assert list(got.seq[:5]) == [0, 1, 2, 3, 4] and not got.flags[:5].any()
+    starts = run.frame_start_s[: len(got)]
+    assert got.seq[5] == 0 and starts[5] > 0.6        # restarted stopped (seq from 0); streams again on START
+    assert got.board_us[5] < got.board_us[4]          # the board clock restarted too
+    flagged = (got.flags[5:] & P.FLAG_WATCHDOG) != 0
+    assert flagged[starts[5:] < 0.645].all() and not flagged[starts[5:] > 0.655].any()
+    assert any(type(r).__name__ == "Info" for r in dec.replies)

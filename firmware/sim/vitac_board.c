@@ -95,7 +95,7 @@ typedef struct {
     size_t n_rx, rx_next, rx_pos;
 
     /* statistics */
-    uint64_t conversions, sh_count, unsettled, multi_line, min_settle;
+    uint64_t conversions, sh_count, unsettled, multi_line, min_settle, resets;
     uint64_t *frame_starts;
     size_t n_frame_starts, cap_frame_starts;
 } board_t;
@@ -318,6 +318,18 @@ static avr_cycle_count_t pc_trace(struct avr_t *avr, avr_cycle_count_t when, voi
     return when + (getenv("VITAC_SIM_PCSTEP") ? atoi(getenv("VITAC_SIM_PCSTEP")) : 500);
 }
 
+/* An MCU reset (the watchdog) clears simavr's cycle timers: keep feeding the host's bytes. */
+static void (*core_reset)(struct avr_t *avr);
+static void board_reset(struct avr_t *avr)
+{
+    if (core_reset)
+        core_reset(avr);
+    B.resets++;
+    B.pending = 0;
+    if (B.rx_next < B.n_rx)
+        avr_cycle_timer_register(avr, 1, rx_pump, NULL);
+}
+
 static int hexval(int c)
 {
     return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
@@ -406,6 +418,7 @@ static void write_summary(const char *path)
     fprintf(f, "\"maps_used\": %ld, \"tx_bytes\": %llu, \"unsettled\": %llu, \"multi_line\": %llu, ",
             B.map_index + 1, (unsigned long long)B.tx_bytes, (unsigned long long)B.unsettled,
             (unsigned long long)B.multi_line);
+    fprintf(f, "\"resets\": %llu, ", (unsigned long long)B.resets);
     fprintf(f, "\"min_settle_cycles\": %llu, \"settle_cycles\": %llu, \"frame_start_cycles\": [",
             (unsigned long long)(B.sh_count ? B.min_settle : 0), (unsigned long long)B.settle);
     for (size_t i = 0; i < B.n_frame_starts; i++)
@@ -510,6 +523,8 @@ int main(int argc, char **argv)
     B.key = 0;
     if (B.n_rx)
         avr_cycle_timer_register(B.avr, B.rx[0].cycle ? B.rx[0].cycle : 1, rx_pump, NULL);
+    core_reset = B.avr->reset;
+    B.avr->reset = board_reset;
 
     if (getenv("VITAC_SIM_PCTRACE"))
         avr_cycle_timer_register(B.avr, 1, pc_trace, NULL);

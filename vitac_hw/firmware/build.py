@@ -17,7 +17,7 @@ FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
 BAUDS = (1_000_000, 2_000_000)
 FLASH_LIMIT = 30 * 1024   # 32 KiB minus the Nano's 2 KiB bootloader
 RAM_LIMIT = 1792          # 2 KiB minus 256 bytes kept for the stack
-BUG_MODELS = ("BUG_EARLY_MUX", "BUG_LATE_READ", "BUG_WRONG_LINE", "BUG_WRONG_CHANNEL")
+BUG_MODELS = ("BUG_EARLY_MUX", "BUG_LATE_READ", "BUG_WRONG_LINE", "BUG_WRONG_CHANNEL", "BUG_HANG_AFTER=5")
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ def build_firmware(baud: int = 2_000_000, defines: tuple[str, ...] = (), build_d
     _need("avr-gcc")
     _need("avr-size")
     if build_dir is None:
-        build_dir = FIRMWARE_DIR / "build" / (f"baud{baud}" + "".join("-" + d.lower() for d in defines))
+        build_dir = FIRMWARE_DIR / "build" / (f"baud{baud}" + "".join("-" + d.lower().replace("=", "") for d in defines))
     build_dir = Path(build_dir).resolve()
     extra = " ".join(f"-D{d}" for d in defines)
     _make([f"BAUD={baud}", f"BUILD={build_dir}", f"CFLAGS_EXTRA={extra}"])

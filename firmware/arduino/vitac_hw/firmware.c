@@ -624,7 +624,8 @@ int main(void)
         service_commands();
         service_runs();
 #ifdef BUG_HANG_AFTER
-        if (seq >= BUG_HANG_AFTER && !wdt_flag)
+        /* Bug model for the watchdog test: hang once after that many frames. */
+        if (seq >= BUG_HANG_AFTER && !(reset_cause & _BV(WDRF)))
             for (;;) {
             }
 #endif

@@ -176,3 +176,56 @@ def test_bad_input_is_one_line_and_exit_2(args, tmp_path):
     run = _cli(args + ["--out", str(tmp_path)])
     assert run.returncode == 2
     assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
+
+
+class _Tech:
+    """A scripted lab tech on the simulated bench: places tips when told, turns the stand to about the
+    asked force (a few percent off), confirms with Enter. Counts what it was asked to do."""
+
+    interactive = True
+
+    def __init__(self, rig, give_up_after: int | None = None) -> None:
+        from vitac_hw.sim.indenter import SimStand
+
+        self.stand, self.placed, self.loads, self.give_up_after = SimStand(rig), 0, 0, give_up_after
+        self.rng = np.random.default_rng(0)
+
+    def place(self, tips, text):
+        self.placed += 1
+        self.stand.place(tips)
+
+    def load(self, forces, text):
+        self.loads += 1
+        if self.loads == self.give_up_after:
+            raise KeyboardInterrupt   # the tech hits Ctrl-C in the middle of a press
+        self.stand.ramp_to([f * self.rng.uniform(0.95, 1.05) for f in forces], 0.5)
+
+    def release(self):
+        self.stand.release(0.5)
+
+
+def test_real_hardware_flow_skips_completed_presses_on_resume(tmp_path):
+    """The interactive path: captures near (not at) the asked force, Ctrl-C keeps the journal,
+    and a rerun asks the tech only for the presses that were not completed."""
+    name = "t-tech"
+    cfg = SessionConfig(pad=name, port=f"sim://{name}?seed=7&dead=0", gauge="sim://gauge", units=2, presses=1,
+                        check_presses=1, unit_forces=staircase(9), unload_forces=[], check_forces=[2.0, 5.0],
+                        loads=[11.0], check_load=11.0, crosstalk=False, preload_s=0.5)
+    techs = []
+
+    def tech(give_up):
+        def make(rig):
+            techs.append(_Tech(rig, give_up))
+            return techs[-1]
+        return make
+
+    with pytest.raises(KeyboardInterrupt):
+        Session(cfg, tmp_path, operator=tech(70)).run()   # 64 one-load block presses, then mid unit press
+    points, _ = Session(cfg, tmp_path, operator=tech(None)).run()
+    tipped_presses = 64 + 2 + 2 + 64                     # blocks, unit presses, checks, verification
+    assert techs[0].placed == 65
+    assert techs[1].placed == tipped_presses - 64        # completed presses are not asked again, the cut one is
+    asked = np.array([p.target_n for p in points if p.level >= 0])
+    got = np.array([p.force_n for p in points if p.level >= 0])
+    assert np.all(np.abs(got / asked - 1) <= 0.06) and np.any(np.abs(got / asked - 1) > 0.02)
+    assert len({p.press for p in points}) == 1 + tipped_presses

@@ -252,8 +252,12 @@ class Session:
     """Runs (or resumes) the presses of one calibration; ``run()`` returns every point captured."""
 
     def __init__(self, config: SessionConfig, workdir: Path, fresh: bool = False,
-                 console=None, progress: Callable[[str, int, int], None] | None = None) -> None:
+                 console=None, progress: Callable[[str, int, int], None] | None = None,
+                 operator: Callable[[object], object] | None = None) -> None:
+        """``operator`` builds who presses (from the sim rig, or None on hardware); default: the
+        simulated stand on ``sim://``, the lab tech otherwise."""
         self.config = config
+        self.make_operator = operator
         self.workdir = workdir
         self.fresh = fresh
         self.console = console
@@ -272,7 +276,10 @@ class Session:
 
     def run(self) -> tuple[list[Point], dict]:
         """Capture everything (resuming from the journal); returns the points and the context."""
+        from rich.console import Console
+
         c = self.config
+        self.console = self.console or Console(stderr=True)
         port, gauge_url = (sim_urls(c.port, c.gauge) if is_sim(c.port) else (c.port, c.gauge))
         self.journal = Journal(self.workdir / "journal.jsonl", c, self.fresh)
         link = BoardLink(port, c)
@@ -286,11 +293,12 @@ class Session:
                 from vitac_hw.sim.rig import find_rig
 
                 self.rig = find_rig(urllib.parse.urlsplit(port).netloc)
+            if self.make_operator is not None:
+                self.operator = self.make_operator(self.rig)
+            elif self.rig is not None:
                 self.operator = SimOperator(self.rig, c.ramp_s)
             else:
-                from rich.console import Console
-
-                self.operator = HumanOperator(self.console or Console(stderr=True))
+                self.operator = HumanOperator(self.console)
             self.link, self.gauge = link, gauge
             self.rows, self.cols = link.info.rows, link.info.cols
             self._total = self.total_presses(self.rows, self.cols)

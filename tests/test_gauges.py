@@ -72,3 +72,12 @@ def test_silent_gauge_is_reported():
     with open_gauge("imada:loop://", timeout_s=0.05) as gauge:   # a loopback echoes "D\r" back: not a reading
         with pytest.raises(GaugeError):
             gauge.read()
+
+
+def test_unplugged_gauge_is_a_gauge_error_not_a_traceback():
+    _, board = _pressed_rig("g-unplug", 1.0)
+    gauge = open_gauge("sim://gauge?rig=g-unplug")
+    gauge.port.close()                       # the cable is pulled
+    with pytest.raises(GaugeError, match="unplugged"):
+        gauge.read()
+    board.close()

@@ -234,6 +234,6 @@ def test_watchdog_resets_a_hung_board_and_flags_it(harness):
     starts = run.frame_start_s
     restarted = starts[starts > 0.6][: len(got) - 5]  # streams again only on the second START
     assert len(restarted) == len(got) - 5
-    flagged = (got.flags[5:] & P.FLAG_WATCHDOG) != 0
+    flagged = (got.flags[5:] & P.FLAG_WATCHDOG_RESET) != 0
     assert flagged[restarted < 0.645].all() and not flagged[restarted > 0.655].any()
     assert any(type(r).__name__ == "Info" for r in dec.replies)

@@ -75,9 +75,10 @@ def test_silent_gauge_is_reported():
 
 
 def test_unplugged_gauge_is_a_gauge_error_not_a_traceback():
-    _, board = _pressed_rig("g-unplug", 1.0)
-    gauge = open_gauge("sim://gauge?rig=g-unplug")
-    gauge.port.close()                       # the cable is pulled
+    from vitac_hw.gauges.mark10 import Mark10
+
+    port = serial.serial_for_url("loop://", timeout=0.05)
+    gauge = Mark10(port, "mark10:loop://")
+    port.close()                             # the cable is pulled: pyserial raises on every call
     with pytest.raises(GaugeError, match="unplugged"):
         gauge.read()
-    board.close()

@@ -31,17 +31,17 @@ def calibrate(
     port: str = typer.Option(None, "--port", "-p", help="Board port: /dev/ttyUSB0, COM3, or sim://PAD?seed=N."),
     gauge: str = typer.Option(None, "--gauge", "-g", help="Force gauge: mark10:PORT, imada:PORT, a bare port "
                               "(Mark-10), or sim://gauge."),
-    out: Path = typer.Option(None, "--out", help="Record folder [default: calibration/pads/PAD]."),
-    workdir: Path = typer.Option(None, "--workdir", help="Session journal folder [default: OUT/session]."),
+    out: Path = typer.Option(None, "--out", help="Record folder (default: calibration/pads/PAD)."),
+    workdir: Path = typer.Option(None, "--workdir", help="Session journal folder (default: OUT/session)."),
     fresh: bool = typer.Option(False, "--fresh", help="Discard the journal and start over."),
     units: int = typer.Option(10, "--units", min=1, max=64, help="Units to characterize, spread over the pad."),
     presses: int = typer.Option(6, "--presses", min=1, max=12, help="Loading presses per characterized unit."),
     levels: int = typer.Option(14, "--points", min=8, max=64, help="Force levels per unit press, 0.1-12 N."),
     check_presses: int = typer.Option(2, "--check-presses", min=1, max=5, help="Held-out presses per unit."),
     loads: str = typer.Option("1,3,5,11", "--loads", help="Block-consistency loads (N), comma-separated."),
-    check_load: float = typer.Option(None, "--check-load", help="Load of the verification pass [default: heaviest]."),
+    check_load: float = typer.Option(None, "--check-load", help="Verification-pass load (default: heaviest)."),
     crosstalk: bool = typer.Option(None, "--crosstalk/--no-crosstalk", help="Multi-contact cross-talk check (needs a "
-                                   "multi-pin fixture on real hardware) [default: on for sim://]."),
+                                   "multi-pin fixture on real hardware) (default: on for sim://)."),
     report: bool = typer.Option(True, "--report/--no-report", help="Write the HTML/PNG report."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:

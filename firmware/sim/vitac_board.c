@@ -292,7 +292,6 @@ static uint64_t uart_byte_cycles(void)
 static avr_cycle_count_t rx_pump(struct avr_t *avr, avr_cycle_count_t when, void *param)
 {
     (void)param;
-    if (getenv("VITAC_SIM_DEBUG")) fprintf(stderr, "rx_pump %llu next %zu pos %zu xoff %d\n", (unsigned long long)when, B.rx_next, B.rx_pos, B.xoff);
     while (B.rx_next < B.n_rx) {
         rx_event_t *e = &B.rx[B.rx_next];
         if (when < e->cycle)
@@ -539,8 +538,6 @@ int main(int argc, char **argv)
             break;
         }
     }
-    if (getenv("VITAC_SIM_DEBUG"))
-        fprintf(stderr, "pc 0x%x cycle %llu sreg-I %d\n", B.avr->pc, (unsigned long long)B.avr->cycle, B.avr->sreg[7]);
     if (getenv("VITAC_SIM_PEEK"))
         for (char *s = getenv("VITAC_SIM_PEEK"); *s;) {
             unsigned a = (unsigned)strtoul(s, &s, 16);

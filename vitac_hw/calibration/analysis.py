@@ -47,7 +47,6 @@ class Analysis:
     """The calibration plus everything the report and the metrics need."""
 
     calibration: Calibration
-    presses: dict[int, list[Point]]
     block_loads: dict[float, dict[str, np.ndarray]] = field(default_factory=dict)
     verify: dict[str, np.ndarray] = field(default_factory=dict)
     check: dict[str, np.ndarray] = field(default_factory=dict)
@@ -168,7 +167,7 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
         baseline_counts=ref.counts, noise_lsb=ref.counts_sd, drift_lsb_per_min=drift, adc_shift_lsb=shift,
         a=a, b1=b1, psi=psi, b2=shape.b2, k=shape.k, f_min=f_min, f_max=f_max, log_gain=log_gain, dead=dead,
         unit_fits=fits, pad_fit=shape)
-    an = Analysis(cal, presses, unit_data=unit_data)
+    an = Analysis(cal, unit_data=unit_data)
     for load, bl in block_loads.items():
         raw = np.stack(bl["raw"])
         force = np.stack([cal.apply(presses[k][1 + list(config.loads).index(load)].counts, base_of[k].counts).force_n

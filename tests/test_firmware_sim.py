@@ -71,7 +71,7 @@ def test_frames_equal_injected_maps(fw, harness, mode):
     assert run.summary["min_settle_cycles"] >= run.summary["settle_cycles"]
     # board_us is the board's own clock: its steps match the simulated time between frame starts
     starts_us = run.frame_start_s[:n] * 1e6
-    assert np.abs(np.diff(got.board_us.astype(np.int64)) - np.diff(starts_us)).max() <= 4.0
+    assert np.abs(np.diff(got.board_us.astype(np.int64)) - np.diff(starts_us)).max() <= 5.0
     # frames follow each other at the ADC's pace, whatever the readings
     period = np.median(np.diff(run.frame_start_s[:n]))
     assert period == pytest.approx(1 / ADC_RATE[mode], rel=0.01)

@@ -10,6 +10,10 @@
  *   data-register-empty interrupt drains it, so transmission overlaps the conversions;
  * - the frame size depends only on the geometry, so the frame rate never depends on the readings.
  */
+/* Speed matters here more than size (the scan's main loop has about 100 cycles per fast-mode
+ * conversion): -O3 for this file whatever the build's flags, the Arduino IDE's -Os included. */
+#pragma GCC optimize("O3")
+
 #include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -186,7 +190,8 @@ static inline __attribute__((always_inline)) void select_channel(uint8_t c)
 
 static inline __attribute__((always_inline)) uint16_t tx_free(void)
 {
-    return (uint16_t)(TX_RING - (uint16_t)(tx_reserved - tx_tail));
+    uint16_t used = (uint16_t)(tx_reserved - tx_tail);  /* may exceed the ring while a chained */
+    return used >= TX_RING ? 0 : (uint16_t)(TX_RING - used);  /* frame is being drained */
 }
 
 /* Called with interrupts disabled as a frame's first conversion starts. */
@@ -255,22 +260,22 @@ static void start_run(void)
 
 /* ---- UART ---------------------------------------------------------------------------- */
 
-/* Transmission overlaps the conversions without a UART interrupt: during a run the ADC
- * interrupt sends up to two bytes per conversion (adc_isr.S); between runs the main loop sends.
+/* Transmission overlaps the conversions without a UART interrupt: the ADC interrupt sends up to
+ * two bytes per conversion (adc_isr.S), and the main loop sends whenever it finds the UART free.
  * A data-register-empty interrupt per byte cost about 60 of the 208 cycles of a fast-mode
  * conversion (simavr's UART has no transmit double buffer, so it asks for every byte), and
  * being of higher priority it delayed the ADC interrupt past the next sample-and-hold. */
 static inline __attribute__((always_inline)) void tx_kick(void)
 {
-    /* During a run the ADC interrupt owns the UART (two bytes per conversion at most); a kick
-     * here too would need interrupts off around the shared tail, which delayed that interrupt. */
-    if (adc_state != ADC_IDLE || !(UCSR0A & _BV(UDRE0)))
+    if (!(UCSR0A & _BV(UDRE0)))
         return;
+    cli();  /* the ADC interrupt moves the tail too */
     uint16_t t = tx_tail;
     if (t != tx_head) {
         UDR0 = tx_ring[t & (TX_RING - 1)];
         tx_tail = t + 1;
     }
+    sei();
 }
 
 static inline __attribute__((always_inline)) void tx_publish(uint16_t head)
@@ -379,7 +384,8 @@ static void service_frames(void)
         sample_tail = t;
         tx_publish(w);
         tx_kick();
-        offer_chain();
+        if ((n & 15) == 0)
+            offer_chain();  /* every 16 samples is often enough, and saves the packing cycles */
     }
     crc = c;
     left = n;
@@ -399,6 +405,21 @@ static void service_frames(void)
 
 /* ---- settings ----------------------------------------------------------------------- */
 
+/* How full (bytes promised minus bytes sent) the ring may be when a frame is chained. The ADC
+ * interrupt hands the UART a byte at every conversion, so if a byte takes less time than a
+ * conversion, the chained frame drains by at least one byte per conversion while it is
+ * produced; only the rest (plus its header) must fit on top. Otherwise the whole frame must. */
+static void update_tx_limit(void)
+{
+    uint16_t byte_cycles = 11u * 8u * (UBRR_VALUE + 1);  /* 11 bits: simavr's count; 10 on the chip */
+    uint16_t conv_cycles = (uint16_t)(13u << (adcsra_run & 7));
+    uint16_t n = (uint16_t)n_rows * n_cols;
+    uint16_t need = frame_bytes;
+    if (byte_cycles < conv_cycles)
+        need = (uint16_t)(frame_bytes > n ? frame_bytes - n + FRAME_HEADER_BYTES : FRAME_HEADER_BYTES);
+    tx_limit = (uint16_t)(TX_RING - need - REPLY_RESERVE);
+}
+
 static void apply_mode(uint8_t m)
 {
     mode = m;
@@ -407,6 +428,7 @@ static void apply_mode(uint8_t m)
     /* 1.5 ADC clocks after the conversion start, +4 cycles margin, -4 for the interrupt response. */
     sh_wait = (uint8_t)(3u << (ps - 1));
     conv_ticks = (uint8_t)((13u << ps) / 8);
+    update_tx_limit();
 }
 
 static void apply_geometry(void)
@@ -415,7 +437,7 @@ static void apply_geometry(void)
     n_cols = identity.cols;
     wrap_clocks = (uint8_t)(SCAN_CHAIN_BITS - (n_rows - 1));
     frame_bytes = (uint16_t)(FRAME_HEADER_BYTES + pack10_size((uint16_t)n_rows * n_cols) + PROTO_CRC);
-    tx_limit = (uint16_t)(TX_RING - frame_bytes - REPLY_RESERVE);
+    update_tx_limit();
 }
 
 static void load_identity(void)

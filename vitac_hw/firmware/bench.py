@@ -39,12 +39,16 @@ def bench_run(mode: str, baud: int, frames: int, seed: int = 0, progress=None) -
     rng = np.random.default_rng(seed)
     maps = rng.uniform(0.0, 1.0, (64, 16, 16))
     start = 0.003
-    duration = start + (frames + WARMUP_FRAMES + 2) / b["sim_bound_fps"] * 1.05
+    duration = start + (frames + WARMUP_FRAMES + 2) / (0.6 * b["sim_bound_fps"])  # room for a slow run
     host = [(0.002, P.cmd_set_mode(P.Mode.PRECISE if mode == "precise" else P.Mode.FAST)), (start, P.cmd_start())]
     run = run_board(fw.elf, duration, maps, host)
     dec = decode_bytes(run.tx)
     got = dec.batch
     n = 0 if got is None else len(got)
+    if n > frames + WARMUP_FRAMES:
+        got = type(got)(got.seq[: frames + WARMUP_FRAMES], got.board_us[: frames + WARMUP_FRAMES],
+                        got.flags[: frames + WARMUP_FRAMES], got.samples[: frames + WARMUP_FRAMES])
+        n = len(got)
     mismatches = 0
     if n:
         expect = adc_code(maps[np.arange(n) % len(maps)])

@@ -63,7 +63,8 @@ def build_firmware(baud: int = 2_000_000, defines: tuple[str, ...] = (), build_d
     _need("avr-gcc")
     _need("avr-size")
     if build_dir is None:
-        build_dir = FIRMWARE_DIR / "build" / (f"baud{baud}" + "".join("-" + d.lower().replace("=", "") for d in defines))
+        tag = "".join("-" + d.lower().replace("=", "") for d in defines)
+        build_dir = FIRMWARE_DIR / "build" / f"baud{baud}{tag}"
     build_dir = Path(build_dir).resolve()
     extra = " ".join(f"-D{d}" for d in defines)
     _make([f"BAUD={baud}", f"BUILD={build_dir}", f"CFLAGS_EXTRA={extra}"])

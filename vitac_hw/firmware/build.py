@@ -6,6 +6,7 @@ baud rate or bug-model flag, plus the flash/RAM report that the Makefile prints 
 
 from __future__ import annotations
 
+import fcntl
 import shutil
 import subprocess
 from dataclasses import dataclass
@@ -45,8 +46,13 @@ def _need(tool: str) -> str:
 
 
 def _make(args: list[str]) -> str:
+    """Run the firmware Makefile; one build at a time (parallel test workers share the outputs)."""
     _need("make")
-    proc = subprocess.run(["make", "-C", str(FIRMWARE_DIR), *args], capture_output=True, text=True)
+    lock_path = FIRMWARE_DIR / "build" / ".lock"
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        proc = subprocess.run(["make", "-C", str(FIRMWARE_DIR), *args], capture_output=True, text=True)
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
         raise UserError(f"firmware build failed: {' | '.join(tail)}")

@@ -405,17 +405,17 @@ static void service_frames(void)
 
 /* ---- settings ----------------------------------------------------------------------- */
 
-/* How full (bytes promised minus bytes sent) the ring may be when a frame is chained. The ADC
- * interrupt hands the UART a byte at every conversion, so if a byte takes less time than a
- * conversion, the chained frame drains by at least one byte per conversion while it is
- * produced; only the rest (plus its header) must fit on top. Otherwise the whole frame must. */
+/* How full (bytes promised minus bytes sent) the ring may be when a frame starts. The ADC
+ * interrupt hands the UART a byte at every conversion, so if a byte takes well under a
+ * conversion, the frame drains by at least one byte per conversion while it is produced; only
+ * the rest (plus its header) must fit on top. Otherwise the whole frame must. */
 static void update_tx_limit(void)
 {
     uint16_t byte_cycles = 11u * 8u * (UBRR_VALUE + 1);  /* 11 bits: simavr's count; 10 on the chip */
     uint16_t conv_cycles = (uint16_t)(13u << (adcsra_run & 7));
     uint16_t n = (uint16_t)n_rows * n_cols;
     uint16_t need = frame_bytes;
-    if (byte_cycles < conv_cycles)
+    if (2 * byte_cycles <= conv_cycles)  /* with margin: the main loop's sends shift the phase */
         need = (uint16_t)(frame_bytes > n ? frame_bytes - n + FRAME_HEADER_BYTES : FRAME_HEADER_BYTES);
     tx_limit = (uint16_t)(TX_RING - need - REPLY_RESERVE);
 }
@@ -579,9 +579,9 @@ static void service_runs(void)
     if ((uint8_t)(sample_head - sample_tail) >= SAMPLE_BACKLOG_MAX)
         return;
     cli();
-    uint16_t room = tx_free();
+    uint16_t used = (uint16_t)(tx_reserved - tx_tail);
     sei();
-    if (room < frame_bytes + REPLY_RESERVE)
+    if (used > tx_limit)  /* the same rule as for chaining a frame onto a run */
         return;
     if (period_us) {
         uint32_t now = now_us();

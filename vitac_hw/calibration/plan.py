@@ -15,7 +15,7 @@ import numpy as np
 
 def staircase(points: int, top_n: float = 12.0) -> list[float]:
     """Loading levels for a unit press: log-spaced up to 3 N, then even steps to ``top_n`` (the knee needs them)."""
-    n_log = max(points // 3, 2)
+    n_log = max(round(points * 0.4), 2)
     levels = np.r_[np.geomspace(0.1, 3.0, n_log), np.linspace(3.0, top_n, points - n_log + 1)[1:]]
     return [round(float(f), 3) for f in levels]
 

@@ -14,7 +14,7 @@ from vitac_hw.calibration.record import Calibration, CalibrationError
 
 
 def load_calibrations(names: list[str], n_streams: int) -> list[Calibration]:
-    """One calibration per stream, in stream order (a single name is used for a single stream only)."""
+    """One calibration per stream, in stream order."""
     if names and len(names) != n_streams:
         raise CalibrationError(f"{n_streams} board(s) but {len(names)} --calibration value(s): give one per board, "
                                "in --port order")
@@ -26,6 +26,18 @@ def check_boards(calibrations: list[Calibration], infos: list) -> None:
     for cal, info in zip(calibrations, infos, strict=False):
         if info is not None:
             cal.check_board(info.pad_id, info.rows, info.cols)
+
+
+def check_recording(calibrations: list[Calibration], recording) -> None:
+    """Refuse a recording whose boards reported (in its ``info`` event) another pad id or geometry."""
+    infos = recording.events("info")
+    boards = infos[0][1].get("boards") if infos else None
+    if not isinstance(boards, list):
+        return
+    for cal, board in zip(calibrations, boards, strict=False):
+        if isinstance(board, dict):
+            cal.check_board(str(board.get("pad_id") or ""), int(board.get("rows", cal.shape[0])),
+                            int(board.get("cols", cal.shape[1])))
 
 
 def calibrate_decoded(calibrations: list[Calibration], decoded: list, export: Path | None = None) -> list[dict]:

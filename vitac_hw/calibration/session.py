@@ -472,6 +472,9 @@ class Session:
         return abs(mean - target) <= near * target + SETTLE_FORCE_N
 
     def _show(self, target: float, force: float, tips, frame: np.ndarray) -> None:
-        if tips:
+        """The tech's live line: asked force, gauge force, reading under the tip (refreshed ~10 times a second)."""
+        now = time.monotonic()
+        if tips and now - getattr(self, "_shown_at", 0.0) >= 0.1:
+            self._shown_at = now
             reading = sum(int(frame[int(round(t[0])), int(round(t[1]))]) for t in tips)
             self.console.print(f"  target {target:6.2f} N   gauge {force:7.3f} N   reading {reading:5d}", end="\r")

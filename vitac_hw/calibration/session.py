@@ -265,6 +265,7 @@ class Session:
         self.rig = None
         self.points: list[Point] = []
         self._press = 0
+        self._shown_at = 0.0
 
     # --- the program ---------------------------------------------------------------
 
@@ -474,7 +475,7 @@ class Session:
     def _show(self, target: float, force: float, tips, frame: np.ndarray) -> None:
         """The tech's live line: asked force, gauge force, reading under the tip (refreshed ~10 times a second)."""
         now = time.monotonic()
-        if tips and now - getattr(self, "_shown_at", 0.0) >= 0.1:
+        if tips and now - self._shown_at >= 0.1:
             self._shown_at = now
             reading = sum(int(frame[int(round(t[0])), int(round(t[1]))]) for t in tips)
             self.console.print(f"  target {target:6.2f} N   gauge {force:7.3f} N   reading {reading:5d}", end="\r")

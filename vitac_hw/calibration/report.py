@@ -1,7 +1,7 @@
 """The calibration report: the paper's characterization figures as PNGs, collected in one HTML page.
 
 Figures: reading vs force per characterized unit (with the fitted curve, the linear band
-and the saturation onset), the block-sum heat map and box plot per load, a before/after
+and the saturation onset), the fit residuals, the block-sum heat map and box plot per load, a before/after
 normalization comparison on the verification pass, and a summary table.
 """
 
@@ -57,6 +57,23 @@ def plot_units(an: Analysis, path: Path) -> str:
     for ax in axes[:, 0]:
         ax.set_ylabel("conductance change (µS)")
     fig.suptitle("Unit response (cross-talk removed) vs force, log-log", fontsize=11)
+    return _save(fig, path)
+
+
+def plot_residuals(an: Analysis, path: Path) -> str:
+    """Fit residuals of every loading point, per unit: what the segmented model leaves unexplained."""
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for u in an.calibration.unit_fits:
+        d = an.unit_data[(u.row, u.col)]
+        ok = np.isfinite(d["y"])
+        ax.plot(d["force"][ok], 100 * np.expm1(d["y"][ok] - u.predict(d["force"][ok])), "o", ms=2.5,
+                label=f"({u.row},{u.col})")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel("gauge force (N)")
+    ax.set_ylabel("residual (%)")
+    ax.set_title("Fit residuals, loading branch (press-to-press scatter included)", fontsize=10)
+    ax.legend(fontsize=6, ncol=2)
     return _save(fig, path)
 
 
@@ -153,6 +170,7 @@ def write_report(an: Analysis, directory: Path) -> Path:
     """Write every figure and ``index.html`` into ``directory``; returns the HTML path."""
     directory.mkdir(parents=True, exist_ok=True)
     figures = [("Unit response and fits", plot_units(an, directory / "units.png")),
+               ("Fit residuals", plot_residuals(an, directory / "residuals.png")),
                ("Reading vs force", plot_units_counts(an, directory / "units_counts.png"))]
     if an.block_loads:
         figures += [("Block heat maps per load", plot_heatmaps(an, directory / "blocks_heatmap.png")),

@@ -85,12 +85,12 @@ def test_commands_and_garbage_keep_frames_valid(fw, harness):
     noise = bytes(b for b in rng.integers(0, 256, 300, dtype=np.uint8).tobytes() if b != 0xA5)
     script = [
         (0.002, P.cmd_start()),
-        (0.010, noise[:40]),
+        (0.010, noise[:150]),                         # a long burst alone: dropped silently
         (0.015, bytes(bad_crc)),
         (0.020, P.encode_message(0x42, b"??")),
         (0.025, P.encode_message(P.MsgType.START, b"\x01")),
         (0.030, P.encode_message(P.MsgType.SET_MODE, struct.pack("<BI", 9, 0))),
-        (0.035, noise[40:80] + P.cmd_info()),
+        (0.035, noise[150:190] + P.cmd_info()),       # a command right after a burst
         (0.050, P.cmd_set_mode(P.Mode.PRECISE)),
         (0.080, P.cmd_stop()),
     ]

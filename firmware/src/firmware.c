@@ -548,7 +548,8 @@ static uint8_t execute(const command_t *c)
 /* Parse received bytes; act on one command at a time, only between frames. */
 static void service_commands(void)
 {
-    while (!have_pending && rx_tail != rx_head) {
+    /* a few bytes per call: a burst of garbage must not keep the main loop from packing */
+    for (uint8_t k = 32; k && !have_pending && rx_tail != rx_head; k--) {
         parser_push(&parser, rx_ring[rx_tail & (RX_RING - 1)]);
         rx_tail++;
         have_pending = parser_next(&parser, &pending);

@@ -3,11 +3,12 @@
  *
  * Timing design (see docs/firmware.md):
  * - the ADC free-runs, so conversions follow each other with no gap, frame after frame;
- * - the ADC interrupt for conversion j fires as conversion j+1 starts; it stores result j,
- *   waits until the sample-and-hold of j+1 has passed (1.5 ADC clocks), then switches the board
- *   to the unit of conversion j+2, which then settles for almost a whole conversion;
- * - the main loop packs samples into a 512-byte transmit ring (with the CRC) and the UART's
- *   data-register-empty interrupt drains it, so transmission overlaps the conversions;
+ * - the ADC interrupt for conversion j fires as conversion j+1 starts; it waits until the
+ *   sample-and-hold of j+1 has passed (1.5 ADC clocks), switches the board to the unit of
+ *   conversion j+2, which then settles for almost a whole conversion, and stores result j
+ *   (adc_isr.S, in assembly);
+ * - the main loop packs samples into a 512-byte transmit ring (with the CRC); the ADC interrupt
+ *   and the main loop hand the UART its bytes, so transmission overlaps the conversions;
  * - the frame size depends only on the geometry, so the frame rate never depends on the readings.
  */
 /* Speed matters here more than size (the scan's main loop has about 100 cycles per fast-mode
@@ -51,16 +52,15 @@ uint8_t tx_ring[TX_RING];
 volatile uint16_t tx_head;             /* main loop writes, with interrupts off (tx_publish) */
 volatile uint16_t tx_tail;             /* the UART's position: advanced by tx_kick and the ADC interrupt */
 volatile uint16_t tx_reserved;         /* bytes promised to the ring: committed frames and replies */
-uint16_t tx_limit;                     /* the interrupt chains a frame while tx_reserved - tx_tail <= this */
+uint16_t tx_limit;                     /* a frame starts or is chained while tx_reserved - tx_tail <= this */
 
 /* Receive ring: the UART receive interrupt (adc_isr.S) writes, the main loop parses. */
 volatile uint8_t rx_ring[RX_RING];
 volatile uint8_t rx_head;
 volatile uint8_t rx_tail;
 
-/* Samples: ADC interrupt writes, main loop packs. */
-/* Samples: ADC interrupt writes, main loop packs. [0] low bytes, [1] high bytes; shared
- * assembly fast path (adc_isr.S) addresses them with one register. Shared with it, so not static. */
+/* Samples: the ADC interrupt (adc_isr.S) writes, the main loop packs. [0] low bytes, [1] high
+ * bytes, 256 apart so the interrupt reaches the high byte with one increment. */
 volatile uint8_t samples[2][256];
 volatile uint8_t sample_head;
 volatile uint8_t sample_tail;

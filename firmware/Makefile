@@ -24,7 +24,7 @@ HDR := $(wildcard src/*.h) include/pins.h
 
 SIM_CC ?= cc
 SIM_CFLAGS := -O2 -std=gnu11 -Wall -Wextra -Werror -Iinclude -I/usr/include/simavr
-SIM_LIBS := -lsimavr -lelf -lm
+SIM_LIBS := -lsimavrparts -lsimavr -lelf -lm -lpthread -lutil
 
 .PHONY: all sim arduino clean
 all: $(BUILD)/vitac_hw.hex

@@ -237,3 +237,24 @@ def test_watchdog_resets_a_hung_board_and_flags_it(harness):
     flagged = (got.flags[5:] & P.FLAG_WATCHDOG_RESET) != 0
     assert flagged[restarted < 0.645].all() and not flagged[restarted > 0.655].any()
     assert any(type(r).__name__ == "Info" for r in dec.replies)
+
+
+def test_board_behind_a_pty_streams_to_pyserial(fw, harness):
+    import serial
+
+    from vitac_hw.firmware.simboard import board_pty
+
+    maps = np.random.default_rng(4).uniform(0, 1, (5, 16, 16))
+    with board_pty(fw.elf, 1.0, maps, harness=harness) as path:
+        port = serial.Serial(path, 2_000_000, timeout=0.1)
+        port.write(P.cmd_info() + P.cmd_start())
+        data = bytearray()
+        for _ in range(50):  # 0.1 s reads; the board runs 1 s of (wall-clock paced) time
+            data += port.read(8192)
+            if len(data) >= 40 * P.frame_size(16, 16):
+                break
+        port.close()
+    dec = decode_bytes(bytes(data))
+    assert type(dec.replies[0]).__name__ == "Info" and isinstance(dec.replies[1], Ack)
+    n = len(dec.batch)
+    assert n >= 35 and np.array_equal(dec.batch.samples, adc_code(maps[np.arange(n) % 5]))

@@ -14,7 +14,9 @@
  *     the ADC input when the conversion completes (13 ADC clocks, 25 for the first). simavr 1.6
  *     computes ADCL from its input when the firmware reads it, so a firmware that switches
  *     before the S/H or reads after the next conversion completed gets wrong data, as on the chip;
- *   - the UART: transmitted bytes go to --tx; bytes from --rx are sent at their scheduled times.
+ *   - the UART: transmitted bytes go to --tx; bytes from --rx are sent at their scheduled times;
+ *     with --pty the UART is also a pseudo-terminal (its path is printed on stderr) that
+ *     pyserial opens like a real board, and the simulation is paced to wall-clock time.
  *
  * Voltage maps (--maps): float64 little-endian v = V/Vcc, shape (n, map_rows, map_cols), indexed
  * [driven line][mux channel]. Map k is used for the k-th frame: the board advances to the next
@@ -39,6 +41,9 @@
 #include "sim_elf.h"
 #include "sim_io.h"
 #include "sim_time.h"
+#include "parts/uart_pty.h"
+#include <time.h>
+#include <unistd.h>
 
 #define PORTB 0
 #define PORTC 1
@@ -404,7 +409,8 @@ static void usage(void)
 {
     fprintf(stderr,
             "usage: vitac_board --elf FIRMWARE.elf --ms SIM_MS [--maps MAPS.f64] [--map-rows 16] [--map-cols 16]\n"
-            "                   [--rx SCRIPT] [--tx OUT.bin] [--tx-times OUT.u64] [--summary OUT.json] [--settle-ns 4000]\n");
+            "                   [--rx SCRIPT] [--tx OUT.bin] [--tx-times OUT.u64] [--summary OUT.json] [--settle-ns 4000]\n"
+            "                   [--pty 1]\n");
 }
 
 static void write_summary(const char *path)
@@ -430,6 +436,7 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL, *maps = NULL, *rx = NULL, *tx = NULL, *summary = NULL, *tx_times = NULL;
     double ms = -1, settle_ns = 4000;
+    int pty = 0;
     B.map_rows = B.map_cols = 16;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -447,6 +454,7 @@ int main(int argc, char **argv)
         else if (!strcmp(a, "--tx-times")) tx_times = v;
         else if (!strcmp(a, "--ms")) ms = atof(v);
         else if (!strcmp(a, "--settle-ns")) settle_ns = atof(v);
+        else if (!strcmp(a, "--pty")) pty = atoi(v);
         else if (!strcmp(a, "--map-rows")) B.map_rows = atoi(v);
         else if (!strcmp(a, "--map-cols")) B.map_cols = atoi(v);
         else {
@@ -527,9 +535,26 @@ int main(int argc, char **argv)
 
     if (getenv("VITAC_SIM_PCTRACE"))
         avr_cycle_timer_register(B.avr, 1, pc_trace, NULL);
+    static uart_pty_t pty_part;
+    struct timespec t0;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    if (pty) {
+        uart_pty_init(B.avr, &pty_part);
+        uart_pty_connect(&pty_part, '0');
+        fprintf(stderr, "pty %s\n", pty_part.port[0].slavename);
+        fflush(stderr);
+    }
     uint64_t end = (uint64_t)llround(ms * F_CPU / 1e3);
     int status = 0;
     while (B.avr->cycle < end) {
+        if (pty && (B.avr->cycle & 0xFFFF) < 16) {  /* pace to wall-clock time, so a host sees real rates */
+            struct timespec t;
+            clock_gettime(CLOCK_MONOTONIC, &t);
+            double wall = (double)(t.tv_sec - t0.tv_sec) + 1e-9 * (double)(t.tv_nsec - t0.tv_nsec);
+            double sim = (double)B.avr->cycle / F_CPU;
+            if (sim > wall + 0.001)
+                usleep((useconds_t)((sim - wall) * 1e6));
+        }
         int state = avr_run(B.avr);
         if (state == cpu_Done || state == cpu_Crashed) {
             fprintf(stderr, "error: firmware stopped (%s) at cycle %llu\n", state == cpu_Done ? "done" : "crashed",
@@ -544,6 +569,8 @@ int main(int argc, char **argv)
             fprintf(stderr, "mem[0x%x] = 0x%02x\n", a, B.avr->data[a]);
             while (*s == ',') s++;
         }
+    if (pty)
+        uart_pty_stop(&pty_part);
     if (B.tx)
         fclose(B.tx);
     if (B.tx_times)

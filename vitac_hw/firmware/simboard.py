@@ -8,9 +8,11 @@ for how the board state at the sample-and-hold instant picks the voltage.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,3 +71,28 @@ def run_board(elf: Path, duration_s: float, maps: np.ndarray | None = None,
         if proc.returncode != 0:
             raise UserError(f"simulated board failed: {proc.stderr.strip().splitlines()[-1:] or proc.returncode}")
         return SimRun((tmpd / "tx.bin").read_bytes(), json.loads((tmpd / "summary.json").read_text()))
+
+
+@contextlib.contextmanager
+def board_pty(elf: Path, duration_s: float, maps: np.ndarray, harness: Path | None = None) -> Iterator[str]:
+    """The simulated board behind a pseudo-terminal, paced to wall-clock time: yields its path,
+    which pyserial opens like a real board's port. The board runs for ``duration_s``."""
+    harness = harness or build_harness()
+    with tempfile.TemporaryDirectory(prefix="vitac-pty-") as tmp:
+        maps_path = Path(tmp) / "maps.f64"
+        np.asarray(maps, dtype="<f8").tofile(maps_path)
+        proc = subprocess.Popen([str(harness), "--elf", str(elf), "--ms", repr(duration_s * 1e3), "--maps",
+                                 str(maps_path), "--pty", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+        try:
+            path = None
+            for line in proc.stderr:
+                if line.startswith("pty "):
+                    path = line.split()[1]
+                    break
+            if path is None:
+                raise UserError("simulated board did not open a pty")
+            yield path
+        finally:
+            proc.terminate()
+            proc.wait(timeout=5)

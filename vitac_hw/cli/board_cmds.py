@@ -12,8 +12,8 @@ from rich.table import Table
 from vitac_hw.board import export as fab_export
 from vitac_hw.board import kicad, pinmap
 from vitac_hw.board.netlist import load_netlist
-from vitac_hw.cli.app import app
 from vitac_hw.cli.common import console, print_json
+from vitac_hw.cli.root import app
 
 board_app = typer.Typer(help="The KiCad reading board: checks, fab package, pin map.", no_args_is_help=True)
 app.add_typer(board_app, name="board")

@@ -9,9 +9,9 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.cli.root import app
 from vitac_hw.errors import UserError
 
 

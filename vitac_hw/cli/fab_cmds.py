@@ -7,10 +7,9 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, Progress, TextColumn
 
-from vitac_hw.cli.app import app
 from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.cli.root import app
 from vitac_hw.fab import board_parts
-from vitac_hw.fab.guide import STEPS, build_guide
 from vitac_hw.pad.design import DesignError, load_design
 
 fab_app = typer.Typer(help="Fabrication: cutting templates, order map, BOM, finger STL, build guides.",
@@ -34,6 +33,8 @@ def guide(
     a fin-ray TPU finger STL; and the pad and board assembly pages. A board BOM from the KiCad project fills
     the board page and costs; without it they say "pending".
     """
+    from vitac_hw.fab.guide import STEPS, build_guide  # trimesh and matplotlib: only when building
+
     try:
         d = load_design(design)
     except DesignError as exc:

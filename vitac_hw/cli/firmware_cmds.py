@@ -7,9 +7,9 @@ from pathlib import Path
 import typer
 from rich.progress import Progress
 
-from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, print_json
+from vitac_hw.cli.root import app
 from vitac_hw.firmware.build import BAUDS, build_firmware
 
 firmware_app = typer.Typer(help="Reading-board firmware: build, flash, benchmark on the simulated board.",

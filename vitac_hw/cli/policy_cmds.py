@@ -13,9 +13,9 @@ import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.cli.root import app
 from vitac_hw.io.recording import Recording
 from vitac_hw.pad.design import DesignError, load_design
 from vitac_hw.pad.geometry import pad_geometry

@@ -6,38 +6,35 @@ import statistics
 import time
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
-from scipy.spatial import cKDTree
 
-from vitac_hw.calibration.record import Calibration
-from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.cli.root import app
 from vitac_hw.errors import UserError
 from vitac_hw.pad.design import DesignError, load_design
 from vitac_hw.pad.geometry import pad_geometry
 from vitac_hw.points import GripperModel
-from vitac_hw.pose.baselines import kdtree_sq_distances, literal_sq_distances
-from vitac_hw.pose.evaluate import benchmark
-from vitac_hw.pose.export import estimate_rows, write_csv
-from vitac_hw.pose.field import DistanceField, distance_field
-from vitac_hw.pose.filter import FilterConfig, Observation, ParticleFilter
-from vitac_hw.pose.objects import ObjectModel, load_object
-from vitac_hw.pose.observe import grasp_pivot, observe
-from vitac_hw.pose.plot import check_plot_path, plot_track
-from vitac_hw.pose.recorded import calibrated_forces, recording_readings
-from vitac_hw.pose.sequences import SequenceSpec, simulate
-from vitac_hw.pose.track import Calibrate, track
+
+if TYPE_CHECKING:  # the pose modules load trimesh and scipy: imported inside the commands, so --help is fast
+    from vitac_hw.pose.field import DistanceField
+    from vitac_hw.pose.filter import FilterConfig
+    from vitac_hw.pose.objects import ObjectModel
+    from vitac_hw.pose.track import Calibrate
 
 OBJECT_HELP = ("Object: hexkey, spatula, peg (sizes in mm: hexkey:5,90,28, peg:10,50), or a mesh file trimesh "
                "reads (.stl, .obj, .ply, ...).")
 
 
 def _object_and_field(name: str) -> tuple[ObjectModel, DistanceField]:
+    from vitac_hw.pose.field import distance_field
+    from vitac_hw.pose.objects import load_object
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         obj = load_object(name)
@@ -56,10 +53,12 @@ def pose(
     particles: int = typer.Option(2000, min=10, help="Number of particles."),
     sequences: int = typer.Option(1, min=1, help="Simulated grasps to run (seeds seed, seed+1, ...)."),
     seed: int = typer.Option(0, help="First simulated sequence's seed."),
-    threshold: float = typer.Option(SequenceSpec.threshold_counts, help="Counts above the baseline that make a "
-                                    "unit a contact."),
-    prior_trans_mm: float = typer.Option(SequenceSpec.prior_trans_mm, help="Prior spread of the grasp position."),
-    prior_rot_deg: float = typer.Option(SequenceSpec.prior_rot_deg, help="Prior spread of the grasp rotation."),
+    threshold: float = typer.Option(None, help="Counts above the baseline that make a unit a contact "
+                                    "(default: the simulated sequences' setting)."),
+    prior_trans_mm: float = typer.Option(None, help="Prior spread of the grasp position (default: the "
+                                         "simulated sequences' setting)."),
+    prior_rot_deg: float = typer.Option(None, help="Prior spread of the grasp rotation (default: the "
+                                        "simulated sequences' setting)."),
     grasp_shift_mm: tuple[float, float] = typer.Option((0.0, 0.0), help="Simulated grasps: move the planned grasp "
                                                        "across and along the fingers, mm (hexkey: -25 0 leaves "
                                                        "only the long arm on the pads)."),
@@ -79,6 +78,17 @@ def pose(
 
     Errors: ADD, ADD-S, rotation, rotation modulo the object's symmetry, and the error along its axis.
     """
+    from vitac_hw.calibration.record import Calibration
+    from vitac_hw.pose.evaluate import benchmark
+    from vitac_hw.pose.export import estimate_rows, write_csv
+    from vitac_hw.pose.filter import FilterConfig
+    from vitac_hw.pose.plot import check_plot_path, plot_track
+    from vitac_hw.pose.recorded import calibrated_forces
+    from vitac_hw.pose.sequences import SequenceSpec
+
+    threshold = SequenceSpec.threshold_counts if threshold is None else threshold
+    prior_trans_mm = SequenceSpec.prior_trans_mm if prior_trans_mm is None else prior_trans_mm
+    prior_rot_deg = SequenceSpec.prior_rot_deg if prior_rot_deg is None else prior_rot_deg
     try:
         if plot is not None:
             check_plot_path(plot)
@@ -126,6 +136,12 @@ def pose(
 def _track_recording(path: Path, obj: ObjectModel, field: DistanceField, config: FilterConfig, grip: GripperModel,
                      threshold: float, prior_trans_mm: float, prior_rot_deg: float, out: Path | None,
                      plot: Path | None, as_json: bool, calibrate: Calibrate | None) -> None:
+    from vitac_hw.pose.export import estimate_rows, write_csv
+    from vitac_hw.pose.observe import grasp_pivot
+    from vitac_hw.pose.plot import plot_track
+    from vitac_hw.pose.recorded import recording_readings
+    from vitac_hw.pose.track import track
+
     readings, baseline = recording_readings(path)
     if baseline.shape[1:] != (grip.pad.rows, grip.pad.cols):
         raise UserError(f"{path}: frames are {baseline.shape[1]}x{baseline.shape[2]} but the pad design has "
@@ -184,6 +200,13 @@ def bench_pose(
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Likelihood evaluations per second (particle x contact) and full update rate, on one core."""
+    from scipy.spatial import cKDTree
+
+    from vitac_hw.pose.baselines import kdtree_sq_distances, literal_sq_distances
+    from vitac_hw.pose.filter import FilterConfig, Observation, ParticleFilter
+    from vitac_hw.pose.observe import grasp_pivot, observe
+    from vitac_hw.pose.sequences import SequenceSpec, simulate
+
     obj, field = _object_and_field("hexkey")
     grip = GripperModel()
     seq = simulate(obj, SequenceSpec(seed=0))

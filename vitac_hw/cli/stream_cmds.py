@@ -12,9 +12,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from vitac_hw import protocol as P
-from vitac_hw.cli.app import app
 from vitac_hw.cli.bench import bench_app
 from vitac_hw.cli.common import console, fail, print_json
+from vitac_hw.cli.root import app
 from vitac_hw.codec import decode_bytes
 from vitac_hw.io.ports import list_boards
 from vitac_hw.io.recording import Recording, RecordingWriter, export_npz

@@ -1,4 +1,4 @@
-"""The common gauge interface and the URL dispatcher.
+"""The common gauge interface (`open_gauge`, in the package, picks the driver from a URL).
 
 URLs: ``mark10:PORT`` (Mark-10 Series 5/7), ``imada:PORT`` (Imada DS2), a bare serial
 port (taken as a Mark-10), or ``sim://gauge?...`` (the simulated gauge of a simulated
@@ -9,7 +9,6 @@ real port.
 from __future__ import annotations
 
 import re
-import urllib.parse
 
 import serial
 
@@ -93,32 +92,3 @@ class Gauge:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def open_gauge(url: str, timeout_s: float = 1.0) -> Gauge:
-    """Open the gauge named by ``url`` (see the module docstring) and set it to newtons."""
-    from vitac_hw.gauges.imada import ImadaDS2
-    from vitac_hw.gauges.mark10 import Mark10
-
-    drivers = {"mark10": Mark10, "imada": ImadaDS2}
-    if url.startswith("sim://"):
-        query = urllib.parse.parse_qs(urllib.parse.urlsplit(url).query)
-        kind, target, baud = query.get("proto", ["mark10"])[-1], url, 115200
-    else:
-        kind, sep, rest = url.partition(":")
-        if not (sep and kind in drivers):
-            kind, rest = "mark10", url
-        target, _, q = rest.partition("?")
-        target = target.removeprefix("//")
-        try:
-            baud = int(urllib.parse.parse_qs(q).get("baud", [drivers[kind].default_baud])[-1])
-        except ValueError:
-            raise GaugeError(f"gauge URL {url!r}: baud must be an integer") from None
-    if kind not in drivers:
-        raise GaugeError(f"unknown gauge protocol {kind!r} in {url!r}; use mark10 or imada")
-    try:
-        port = serial.serial_for_url(target, baudrate=baud, timeout=timeout_s)
-    except (serial.SerialException, OSError, ValueError) as exc:
-        raise GaugeError(f"cannot open gauge {url!r}: {exc}") from None
-    gauge = drivers[kind](port, url)
-    gauge.setup()
-    return gauge

@@ -22,6 +22,7 @@ from vitac_hw.io.stream import DEFAULT_BAUD, MultiStream, query_info
 
 PORT_HELP = "Serial port: /dev/ttyUSB0, sim://NAME?seed=N (simulated board), loop://, or replay://FILE."
 BAUD_HELP = "UART baud rate of the board (the firmware's build setting)."
+CAL_HELP = "Calibration record (pad name or path), once per --port: the board's pad id is checked against it."
 
 
 @app.command()
@@ -86,6 +87,7 @@ def record(
     baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
     mode: str = typer.Option(None, help="Set the scan mode first: fast (1 MHz ADC) or precise (250 kHz)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
+    calibration: list[str] = typer.Option(None, "--calibration", "-c", help=CAL_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary for scripts."),
 ) -> None:
     """Record the raw byte stream of one or more boards, with host timestamps.
@@ -94,6 +96,10 @@ def record(
     frame up to the last flush survives. Replay it with `vitac-hw replay FILE`.
     """
     scan_mode = _mode(mode)
+    if calibration:   # load (and fail on) the records before any file is created
+        from vitac_hw.calibration.streams import check_boards, load_calibrations
+
+        cals = load_calibrations(calibration, len(port))
     streams = [{"id": i, "port": p, "baud": baud} for i, p in enumerate(port)]
     writer = RecordingWriter(out, streams, {"argv": ["record", *port], "seconds": seconds}, overwrite=force)
     multi = MultiStream(list(port), baud, writer, scan_mode)
@@ -103,6 +109,9 @@ def record(
         multi.start()
         writer.write_event({"type": "info", "boards": [s.info.as_dict() if s.info else None for s in multi.streams]},
                            time.time())
+        if calibration:
+            check_boards(cals, [s.info for s in multi.streams])
+            writer.write_event({"type": "calibration", "records": list(calibration)}, time.time())
         t_end = time.monotonic() + seconds
         with Progress(TextColumn("[bold]recording"), BarColumn(), TextColumn("{task.fields[frames]} frames"),
                       TimeRemainingColumn(), console=console, transient=True, disable=as_json) as bar:
@@ -155,6 +164,8 @@ def replay(
     file: Path = typer.Argument(..., help="A recording made by `vitac-hw record`."),
     as_json: bool = typer.Option(False, "--json", help="Print the JSON summary (frames, crc_errors, dropped, ...)."),
     export: Path = typer.Option(None, "--export", help="Also write the decoded frames to this .npz file."),
+    calibration: list[str] = typer.Option(None, "--calibration", "-c", help=CAL_HELP + " Adds force figures; "
+                                          "with --export also writes EXPORT.force.npz (newtons, [0, 1])."),
 ) -> None:
     """Decode a recording bit-exactly, as the live decoder did, and summarize it.
 
@@ -165,6 +176,13 @@ def replay(
     summary = replay_summary(rec)
     if export is not None:
         summary["export"] = str(export_npz([rec.decode(s) for s in rec.stream_ids()], export))
+    if calibration:
+        from vitac_hw.calibration.streams import calibrate_decoded, check_recording, load_calibrations
+
+        cals = load_calibrations(calibration, len(rec.stream_ids()))
+        check_recording(cals, rec)
+        summary["calibrated"] = calibrate_decoded(cals, [rec.decode(s) for s in rec.stream_ids()],
+                                                  export.with_suffix(".force.npz") if export else None)
     if as_json:
         print_json(summary)
         return

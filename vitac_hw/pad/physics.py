@@ -25,7 +25,7 @@ VCC = 5.0
 R_REF_OHM = 10_000.0      # the sense pull-down on the reading board (docs/board.md explains the choice)
 ADC_LEVELS = 1024
 G_AT_1N = 25e-6           # nominal unit conductance at 1 N (siemens): v(1 N) ~ 0.2 with R_ref = 10 kOhm
-KNEE_SHARPNESS = 6.0      # how abruptly the conductance saturates at f_sat
+KNEE_SHARPNESS = 10.0     # how abruptly the conductance saturates at f_sat: linear in log(F) up to ~9 N
 UNLOADED_N = 0.02         # below this force a unit counts as unloaded (ends a press)
 ADC_NOISE_LSB = {"fast": 2.0, "precise": 1.0}  # fast mode (1 MHz ADC clock) has ~8 effective bits
 
@@ -75,7 +75,7 @@ class PadParams:
         shape = (rows, cols)
         gain = np.exp(rng.normal(0.0, 0.18, shape))   # ~ +-20 % (1 sigma)
         alpha = rng.normal(1.0, 0.05, shape)
-        f_sat = rng.normal(9.0, 0.4, shape)
+        f_sat = rng.normal(9.5, 0.35, shape)   # the paper: linear to 9 N, saturating above about 9 N
         g_leak = np.exp(rng.normal(np.log(2.5e-7), 0.5, shape))
         offset = float(rng.uniform(0.0, 1.5))
         has_dead = rng.random() < 0.35 if dead_lines is None else dead_lines

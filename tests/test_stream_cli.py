@@ -138,3 +138,14 @@ def test_every_command_has_help():
     for cmd in (["ports"], ["info"], ["record"], ["replay"], ["view"], ["bench", "decode"]):
         res = run(*cmd, "--help")
         assert res.returncode == 0 and "Usage" in res.stdout and len(res.stdout) > 200, cmd
+
+
+def test_view_with_calibration_shows_newtons_and_refuses_another_pad(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    png = tmp_path / "n.png"
+    ok = subprocess.run([*CLI, "view", "-p", "sim://pad3", "-c", "pad3", "--seconds", "0.5", "--save", str(png)],
+                        capture_output=True, text=True, timeout=60, env=env)
+    assert ok.returncode == 0, ok.stderr
+    wrong = subprocess.run([*CLI, "view", "-p", "sim://pad4", "-c", "pad3", "--seconds", "0.5", "--save", str(png)],
+                           capture_output=True, text=True, timeout=60, env=env)
+    assert wrong.returncode == 2 and "pad id 'pad4'" in wrong.stderr

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +20,9 @@ from vitac_hw.io.stream import MultiStream
 class HeatmapView:
     """One image per pad, refreshed from a MultiStream with the newest frame of each pad."""
 
-    def __init__(self, infos: list[P.Info | None], names: list[str], vmax: int = 1023,
-                 interactive: bool = True) -> None:
+    def __init__(self, infos: list[P.Info | None], names: list[str], vmax: float = 1023,
+                 interactive: bool = True, transforms: list[Callable[[np.ndarray], np.ndarray]] | None = None,
+                 unit: str = "ADC counts") -> None:
         import matplotlib
 
         if not interactive:
@@ -46,8 +48,9 @@ class HeatmapView:
             self.titles.append(ax.set_title(label, fontsize=9, animated=True))
             self.images.append(im)
         self.fig.subplots_adjust(left=0.8 / (3.2 * n + 1.2), wspace=0.3, bottom=0.15)
-        self.fig.colorbar(self.images[-1], ax=list(self.axes), shrink=0.9, fraction=0.03, pad=0.02, label="ADC counts")
+        self.fig.colorbar(self.images[-1], ax=list(self.axes), shrink=0.9, fraction=0.03, pad=0.02, label=unit)
         self.interactive = interactive
+        self.transforms = transforms
 
     def run(self, multi: MultiStream, seconds: float | None, save: Path | None) -> dict:
         """Show frames until ``seconds`` pass (or the window closes); optionally save the last view.
@@ -77,7 +80,7 @@ class HeatmapView:
             canvas.restore_region(background)
             for i, (im, title) in enumerate(zip(self.images, self.titles, strict=True)):
                 if i in latest:
-                    im.set_data(latest[i])
+                    im.set_data(self.transforms[i](latest[i]) if self.transforms else latest[i])
                 title.set_text(f"{self.labels[i]}  {rates[i].update(now, arrived[i]):.0f} FPS")
                 im.axes.draw_artist(im)
                 im.axes.draw_artist(title)

@@ -201,7 +201,9 @@ def view(
     baud: int = typer.Option(DEFAULT_BAUD, help=BAUD_HELP),
     seconds: float = typer.Option(None, help="Close after this many seconds (default: until the window closes)."),
     save: Path = typer.Option(None, "--save", help="Headless: render for --seconds (default 2) and save a PNG."),
-    vmax: int = typer.Option(800, help="Reading shown at full colour (pads saturate near 700)."),
+    vmax: float = typer.Option(None, help="Value shown at full colour (default: 800 counts; with --calibration "
+                               "the pad's saturation force)."),
+    calibration: list[str] = typer.Option(None, "--calibration", "-c", help=CAL_HELP + " Shows newtons."),
     as_json: bool = typer.Option(False, "--json", help="With --save: print frames shown and render rate."),
 ) -> None:
     """Live heat maps of one or more pads: the operator's feedback screen.
@@ -212,8 +214,19 @@ def view(
 
     if save is None and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         fail("no display available; run with --save snapshot.png for a headless snapshot")
+    cals = []
+    if calibration:
+        from vitac_hw.calibration.streams import check_boards, load_calibrations
+
+        cals = load_calibrations(calibration, len(port))
     with MultiStream(list(port), baud) as multi:
-        viewer = HeatmapView([s.info for s in multi.streams], port, vmax=vmax, interactive=save is None)
+        transforms = None
+        if cals:
+            check_boards(cals, [s.info for s in multi.streams])
+            transforms = [lambda frame, c=c: c.apply(frame).force_n for c in cals]
+            vmax = vmax or max(c.saturation_n for c in cals)
+        viewer = HeatmapView([s.info for s in multi.streams], port, vmax=vmax or 800, interactive=save is None,
+                             transforms=transforms, unit="force (N)" if cals else "ADC counts")
         stats = viewer.run(multi, seconds if seconds is not None else (2.0 if save else None), save)
     if as_json:
         print_json(stats)

@@ -3,7 +3,6 @@
 #   make                  firmware ELF + HEX for 2 Mbaud, size report, fails if it does not fit
 #   make BAUD=1000000     the same at 1 Mbaud
 #   make sim              the simavr board harness (firmware/sim)
-#   make arduino          refresh the Arduino IDE sketch folder copies
 #   make CFLAGS_EXTRA=-DBUG_EARLY_MUX BUILD=build/bug   a deliberately broken build, for the harness tests
 
 MCU := atmega328p
@@ -18,15 +17,16 @@ RAM_MAX := 1792
 
 AVR_CC := avr-gcc
 AVR_CFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DBAUD=$(BAUD)UL -Os -std=gnu11 -Wall -Wextra -Werror \
-	-ffunction-sections -fdata-sections -Iinclude -Isrc $(CFLAGS_EXTRA)
-SRC := src/firmware.c src/adc_isr.S src/proto.c src/crc16.c src/pack.c
-HDR := $(wildcard src/*.h) include/pins.h
+	-ffunction-sections -fdata-sections -Ivitac_hw $(CFLAGS_EXTRA)
+# vitac_hw/ is both the Arduino IDE sketch folder and the source of this build: one copy of the code.
+SRC := vitac_hw/firmware.c vitac_hw/adc_isr.S vitac_hw/proto.c vitac_hw/crc16.c vitac_hw/pack.c
+HDR := $(wildcard vitac_hw/*.h)
 
 SIM_CC ?= cc
-SIM_CFLAGS := -O2 -std=gnu11 -Wall -Wextra -Werror -Iinclude -I/usr/include/simavr
+SIM_CFLAGS := -O2 -std=gnu11 -Wall -Wextra -Werror -Ivitac_hw -I/usr/include/simavr
 SIM_LIBS := -lsimavrparts -lsimavr -lelf -lm -lpthread -lutil
 
-.PHONY: all sim arduino clean
+.PHONY: all sim clean
 all: $(BUILD)/vitac_hw.hex
 
 $(BUILD)/vitac_hw.elf: $(SRC) $(HDR) Makefile
@@ -44,14 +44,9 @@ $(BUILD)/vitac_hw.hex: $(BUILD)/vitac_hw.elf
 
 sim: build/sim/vitac_board
 
-build/sim/vitac_board: sim/vitac_board.c include/pins.h Makefile
+build/sim/vitac_board: sim/vitac_board.c vitac_hw/pins.h Makefile
 	@mkdir -p build/sim
 	$(SIM_CC) $(SIM_CFLAGS) -o $@ sim/vitac_board.c $(SIM_LIBS)
-
-# The Arduino IDE compiles every .c file in the sketch folder and needs no Makefile; the
-# copies are kept identical to src/ and include/ (tests/test_firmware_host.py checks it).
-arduino:
-	cp $(SRC) $(HDR) arduino/vitac_hw/
 
 clean:
 	rm -rf build

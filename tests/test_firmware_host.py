@@ -5,7 +5,6 @@ encoders in vitac_hw.protocol, a Python model of the 74HC595 chain, and kicad/pi
 from __future__ import annotations
 
 import binascii
-import filecmp
 import struct
 import subprocess
 import tomllib
@@ -18,14 +17,14 @@ from vitac_hw import protocol as P
 from vitac_hw.firmware import pins
 from vitac_hw.firmware.build import FIRMWARE_DIR
 
-PURE_C = ["src/crc16.c", "src/pack.c", "src/proto.c"]
+PURE_C = ["vitac_hw/crc16.c", "vitac_hw/pack.c", "vitac_hw/proto.c"]
 
 
 @pytest.fixture(scope="module")
 def host_tests(tmp_path_factory):
     require_tool("gcc")
     exe = tmp_path_factory.mktemp("host") / "host_tests"
-    subprocess.run(["gcc", "-std=gnu11", "-Wall", "-Wextra", "-Werror", "-I", str(FIRMWARE_DIR / "src"), "-o",
+    subprocess.run(["gcc", "-std=gnu11", "-Wall", "-Wextra", "-Werror", "-I", str(FIRMWARE_DIR / "vitac_hw"), "-o",
                     str(exe), str(FIRMWARE_DIR / "test" / "host_tests.c"), *[str(FIRMWARE_DIR / f) for f in PURE_C]],
                    check=True)
 
@@ -37,7 +36,7 @@ def host_tests(tmp_path_factory):
 
 
 def test_pure_files_do_not_touch_hardware():
-    for f in [*PURE_C, "src/crc16.h", "src/pack.h", "src/proto.h", "src/scan.h"]:
+    for f in [*PURE_C, "vitac_hw/crc16.h", "vitac_hw/pack.h", "vitac_hw/proto.h", "vitac_hw/scan.h"]:
         assert "avr/io.h" not in (FIRMWARE_DIR / f).read_text(), f
 
 
@@ -154,16 +153,9 @@ def test_pin_generator_fails_on_a_broken_pinmap(tmp_path):
     assert pins.main(["--check", "--out", str(stale)]) == 1
 
 
-def test_arduino_sketch_copies_are_in_sync_and_build(tmp_path):
-    sketch = FIRMWARE_DIR / "arduino" / "vitac_hw"
-    sources = [FIRMWARE_DIR / "src" / n for n in ("firmware.c", "adc_isr.S", "proto.c", "crc16.c", "pack.c",
-                                                   "config.h", "crc16.h", "pack.h", "port.h", "proto.h", "scan.h")]
-    sources.append(FIRMWARE_DIR / "include" / "pins.h")
-    for src in sources:
-        copy = sketch / src.name
-        assert copy.exists(), f"{copy} missing: run make -C firmware arduino"
-        assert filecmp.cmp(src, copy, shallow=False), f"{copy} differs from {src}: run make -C firmware arduino"
-    assert (sketch / "vitac_hw.ino").exists()
+def test_the_sketch_folder_builds_the_way_the_arduino_ide_does(tmp_path):
+    sketch = FIRMWARE_DIR / "vitac_hw"
+    assert (sketch / "vitac_hw.ino").exists()  # the IDE opens a folder whose .ino has the folder's name
     # build the sketch folder the way the Arduino IDE does: every .c/.S with the board's defines, one link
     require_tool("avr-gcc")
     flags = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-DARDUINO=10819", "-DARDUINO_AVR_NANO", "-DARDUINO_ARCH_AVR",

@@ -256,5 +256,7 @@ def test_board_behind_a_pty_streams_to_pyserial(fw, harness):
         port.close()
     dec = decode_bytes(bytes(data))
     assert type(dec.replies[0]).__name__ == "Info" and isinstance(dec.replies[1], Ack)
+    # simavr's uart_pty drops bytes when its FIFO fills (a loaded host reads late): every frame that
+    # does arrive must carry the map of its own sequence number.
     n = len(dec.batch)
-    assert n >= 35 and np.array_equal(dec.batch.samples, adc_code(maps[np.arange(n) % 5]))
+    assert n >= 35 and np.array_equal(dec.batch.samples, adc_code(maps[dec.batch.seq.astype(int) % 5]))

@@ -2,7 +2,7 @@
  * vitac_board: the reading board around the real firmware, in simavr.
  *
  * Runs the firmware ELF on simavr's ATmega328P instruction by instruction and emulates the
- * rest of the board at the pin level (pins come from firmware/include/pins.h, generated from
+ * rest of the board at the pin level (pins come from firmware/vitac_hw/pins.h, generated from
  * kicad/pinmap.toml):
  *   - two daisy-chained 74HC595: shift on the rising SRCLK edge, copy to the outputs on the
  *     rising RCLK edge (simavr's own hc595 part latches on the falling edge, so it is not used);

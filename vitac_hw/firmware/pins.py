@@ -1,4 +1,4 @@
-"""Generate ``firmware/include/pins.h`` from ``kicad/pinmap.toml``, the one pin map.
+"""Generate ``firmware/vitac_hw/pins.h`` from ``kicad/pinmap.toml``, the one pin map.
 
 The header is committed so the firmware builds without Python (Arduino IDE), and a test
 checks that the committed copy equals what this module generates, so editing only one
@@ -16,7 +16,7 @@ from vitac_hw.errors import UserError
 
 REPO = Path(__file__).resolve().parents[2]
 PINMAP = REPO / "kicad" / "pinmap.toml"
-HEADER = REPO / "firmware" / "include" / "pins.h"
+HEADER = REPO / "firmware" / "vitac_hw" / "pins.h"
 DIGITAL = ("SR_DATA", "SR_CLOCK", "SR_LATCH", "MUX_S0", "MUX_S1", "MUX_S2", "MUX_S3", "MUX_EN")
 
 

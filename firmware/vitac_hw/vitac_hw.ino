@@ -2,7 +2,6 @@
 //
 // The firmware is plain C (firmware.c defines main(), so the Arduino core's setup()/loop()
 // are not used and none of its timers or serial code is linked in). The other files in this
-// folder are copies of firmware/src and firmware/include/pins.h, kept identical by
-// `make -C firmware arduino` (a test checks it). Board: Arduino Nano, processor ATmega328P
+// folder are the firmware itself: `make -C firmware` builds the same files. Board: Arduino Nano, processor ATmega328P
 // (or "ATmega328P (Old Bootloader)"); Sketch > Upload. See docs/firmware.md.
 // The UART runs at 2000000 baud; edit BAUD in config.h for 1000000.

@@ -143,3 +143,14 @@ def test_several_boards_at_once_are_stamped_with_host_and_board_time():
         board = np.array([f.board_time for f in frames])
         assert np.all(np.diff(board) > 0) and np.all(np.diff(host) >= 0)
         assert abs(host[-1] - t0) < 5
+
+
+def test_loop_port_streams_through_the_same_reader():
+    s = BoardStream("loop://").start()
+    try:
+        frames = b"".join(P.encode_frame(i, 1000 * i, np.full((16, 16), i)) for i in range(5))
+        s._port.write(b"noise" + frames)
+        got = [s.queue.get(timeout=2) for _ in range(5)]
+    finally:
+        s.stop()
+    assert [g.frame.seq for g in got] == list(range(5)) and got[4].samples.max() == 4

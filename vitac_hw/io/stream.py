@@ -124,8 +124,9 @@ class BoardStream:
                 self.recorder.write(Kind.TX, self.stream_id, data, time.time())
 
     def _handshake(self, timeout: float = 1.5) -> None:
-        """Ask for INFO, set the mode, start streaming. A recording (replay://) takes no commands."""
-        if self.url.startswith("replay://"):
+        """Ask for INFO, set the mode, start streaming. A recording (replay://) or a loopback
+        (loop://, where a test writes the board's bytes itself) has no board to command."""
+        if self.url.startswith(("replay://", "loop://")):
             self.connected.set()
             return
         self.info = None

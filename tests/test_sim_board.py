@@ -154,3 +154,19 @@ def test_loop_port_streams_through_the_same_reader():
     finally:
         s.stop()
     assert [g.frame.seq for g in got] == list(range(5)) and got[4].samples.max() == 4
+
+
+def test_discovery_lists_nano_adapters_with_their_info(monkeypatch):
+    from serial.tools import list_ports_common
+
+    from vitac_hw.io import ports
+
+    nano = list_ports_common.ListPortInfo("sim://disc1?seed=3")
+    nano.vid, nano.pid, nano.serial_number, nano.description = 0x1A86, 0x7523, "A1B2C3", "USB2.0-Serial"
+    other = list_ports_common.ListPortInfo("/dev/ttyS0")
+    monkeypatch.setattr(ports.list_ports, "comports", lambda: [nano, other])
+    found = ports.list_boards()
+    assert [e.device for e in found] == ["sim://disc1?seed=3"]  # the non-Nano port is not listed
+    assert found[0].usb_serial == "A1B2C3" and found[0].adapter == "CH340"
+    assert found[0].info["pad_id"] == "disc1" and found[0].info["rows"] == 16
+    assert [e.device for e in ports.list_boards(probe=False, all_ports=True)] == ["/dev/ttyS0", "sim://disc1?seed=3"]

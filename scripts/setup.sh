@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(gcc-avr avr-libc simavr libsimavr-dev libelf-dev avrdude
-              pkg-config make gcc poppler-utils python3-venv)
+              pkg-config make gcc poppler-utils ffmpeg python3-venv)
 
 sudo_() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
 

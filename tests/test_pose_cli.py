@@ -175,3 +175,16 @@ def test_recording_tracked_through_calibration_records(tmp_path):
     assert symmetric_rotation_error_deg(best, seq.steps[-1].truth, key) < 5.0
     _one_line_error(run("pose", "--recording", str(rec), "-c", dirs[0]), "two calibration records")
     _one_line_error(run("pose", "--sequences", "1", "-c", dirs[0], "-c", dirs[1]), "--recording")
+
+
+def test_mp4_plot_is_a_real_video(tmp_path):
+    from conftest import require_tool
+
+    require_tool("ffmpeg", "ffprobe")
+    video = tmp_path / "track.mp4"
+    p = run("pose", "--object", "hexkey", "--particles", "300", "--sequences", "1", "--plot", str(video), "--json")
+    assert p.returncode == 0, p.stderr
+    probe = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries",
+                            "stream=nb_read_frames", "-of", "json", str(video)], capture_output=True, text=True,
+                           check=True)
+    assert int(json.loads(probe.stdout)["streams"][0]["nb_read_frames"]) > 10  # one frame per filter step

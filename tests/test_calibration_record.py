@@ -93,3 +93,12 @@ def test_missing_record_and_board_mismatch(tmp_path):
         cal.check_board("padR", 8, 16)
     with pytest.raises(CalibrationError, match="frames are 8x8"):
         cal.apply(np.zeros((8, 8)))
+
+
+def test_apply_on_a_batch_equals_frame_by_frame():
+    """Cross-talk removal sums each sense line over driven lines: a batch axis must not join that sum."""
+    cal = Calibration.load("pad3")
+    frames = np.random.default_rng(0).integers(0, 700, (6, 16, 16))
+    batch = cal.apply(frames)
+    one_by_one = np.stack([cal.apply(f).force_n for f in frames])
+    assert np.allclose(batch.force_n, one_by_one) and batch.force_n.any()

@@ -40,9 +40,6 @@ def calibrated_feature(rec: Recording, calibrations: Sequence[Calibration]) -> C
                                 int(board.get("cols", cal.shape[1])))
 
     def calibrate(stream_id: int, counts: np.ndarray) -> np.ndarray:
-        # One frame at a time: the cross-talk inverse under Calibration.apply sums each sense line
-        # over the first axis, which is only the driven-line axis for a single (rows, cols) frame.
-        cal = by_stream[stream_id]
-        return np.stack([cal.apply(frame).normalized for frame in counts])
+        return by_stream[stream_id].apply(counts).normalized
 
     return calibrate

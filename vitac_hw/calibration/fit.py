@@ -158,6 +158,8 @@ class UnitFit:
     n_outliers: int
     hysteresis: float | None = None   # mean relative excess of the unloading branch, if measured
     log_fit: dict | None = None       # the paper's reading = a + b ln F (LogFit.to_dict)
+    press_scatter: float = float("nan")   # press-to-press scatter of the level (ln, 1 sigma): the spread of
+    #                                       the fitted press intercepts, what no single press can average out
     extra: dict = field(default_factory=dict)
 
     @property
@@ -284,6 +286,7 @@ def fit_units(presses: list[Press]) -> list[UnitFit]:
     for i, (row, col) in enumerate(units):
         mi = u == i
         press_ids = np.unique(pr[mi])
+        scatter = float(np.std(q[press_ids], ddof=1)) if press_ids.size >= 3 else float("nan")
         delta = q[ucol(i)]
         level = float(np.mean(q[press_ids]))
         curve = _extend(level + tb_grid @ delta, grid_in)
@@ -296,7 +299,8 @@ def fit_units(presses: list[Press]) -> list[UnitFit]:
             row, col, curve.tolist(), onset, onset_sigma, f_min=float(np.exp(lo_x)), f_max=float(np.exp(hi_x)),
             r2=1.0 - float(np.sum(resid_mean**2)) / ss_tot, rmse=float(np.sqrt(np.mean(resid_mean**2))),
             rmse_within=float(np.sqrt(np.mean(r[mi] ** 2))), n_points=int(mi.sum()), n_presses=int(press_ids.size),
-            n_outliers=int(np.sum(np.abs(r[mi]) > max(OUTLIER_SIGMAS * sigma, OUTLIER_FLOOR)))))
+            n_outliers=int(np.sum(np.abs(r[mi]) > max(OUTLIER_SIGMAS * sigma, OUTLIER_FLOOR))),
+            press_scatter=scatter))
     return fits
 
 
@@ -362,4 +366,11 @@ def pad_shape(fits: list[UnitFit]) -> UnitFit:
                    rmse=float(np.median([u.rmse for u in fits])),
                    rmse_within=float(np.median([u.rmse_within for u in fits])),
                    n_points=sum(u.n_points for u in fits), n_presses=sum(u.n_presses for u in fits),
-                   n_outliers=sum(u.n_outliers for u in fits), hysteresis=float(np.median(hyst)) if hyst else None)
+                   n_outliers=sum(u.n_outliers for u in fits), hysteresis=float(np.median(hyst)) if hyst else None,
+                   press_scatter=_median_finite([u.press_scatter for u in fits]))
+
+
+def _median_finite(values: list[float]) -> float:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")

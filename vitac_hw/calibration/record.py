@@ -85,9 +85,23 @@ class Calibration:
         live = self.onset_n[~self.dead & np.isfinite(self.onset_n)]
         return float(np.median(live)) if live.size else float(np.median(self.f_max))
 
+    @property
+    def press_scatter(self) -> float:
+        """The film's press-to-press scatter (ln, 1 sigma) measured by the unit fits; 0 if unknown."""
+        v = np.array([u.press_scatter for u in self.unit_fits], float)
+        v = v[np.isfinite(v)]
+        return float(np.median(v)) if v.size else 0.0
+
     def _inverse_table(self) -> tuple[np.ndarray, ...]:
-        """Each unit's inverse curve x(y) resampled on its own uniform grid of y, for index arithmetic
-        instead of a search (what makes ``apply`` fast). Built once per record."""
+        """Each unit's force estimate x(y) = ln F on its own uniform grid of y, for index arithmetic
+        instead of a search (what makes ``apply`` fast). Built once per record.
+
+        Not the bare inverse of the curve: a reading carries the film's press-to-press scatter,
+        and where the curve flattens (saturation) the bare inverse turns that scatter into a
+        force error many times larger, always upwards. The table holds the estimate that
+        minimizes the expected squared relative error given the scatter, over the unit's fitted
+        range (``expected_log_force``); on the straight part of the curve it is the inverse.
+        """
         if self._table is None:
             m = self.curve_x.size
             cy = self.curve_y.reshape(-1, m)
@@ -96,8 +110,15 @@ class Calibration:
             cy = np.maximum.accumulate(cy + np.arange(m) * 1e-9, axis=1)   # strictly increasing per unit
             lo, hi = cy[:, 0], cy[:, -1]
             step = (hi - lo) / (_NODES - 1)
-            grid = lo[:, None] + step[:, None] * np.arange(_NODES)
-            table = np.stack([np.interp(g, c, self.curve_x) for g, c in zip(grid, cy, strict=True)])
+            top = np.log(self.f_max.ravel())
+            # units that share a curve shape up to their level (every uncharacterized unit shares the
+            # pad's) share a table: each distinct shape is computed once
+            key = np.column_stack([np.round(cy - lo[:, None], 7), np.round(top, 7)])
+            _, first, which = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            rel_grid = np.arange(_NODES) * step[first][:, None]
+            shapes = cy[first] - lo[first][:, None]
+            table = expected_log_force(rel_grid, self.curve_x, shapes, top[first], self.press_scatter)
+            table = table[which.ravel()]
             dxdy0 = (self.curve_x[1] - self.curve_x[0]) / np.maximum(cy[:, 1] - cy[:, 0], 1e-9)
             self._table = (table.ravel(), lo, 1.0 / step, dxdy0, np.arange(cy.shape[0]) * _NODES)
         return self._table
@@ -247,6 +268,32 @@ class Calibration:
             raise
         except (KeyError, TypeError, ValueError) as exc:
             raise CalibrationError(f"{path}: malformed record ({type(exc).__name__}: {exc})") from None
+
+
+def expected_log_force(y: np.ndarray, curve_x: np.ndarray, curve_y: np.ndarray, top_x: np.ndarray,
+                       scatter: float) -> np.ndarray:
+    """ln of the force estimate for readings ``y`` (k, n) on monotone curves ``curve_y`` (k, m).
+
+    With a reading y = curve(ln F) + e, e ~ N(0, scatter^2), and no preference among forces
+    in the fitted range (flat in ln F up to ``top_x``), the estimate F* that minimizes the
+    expected (F* - F)^2 / F^2 is E[1/F | y] / E[1/F^2 | y]. With no scatter it is the inverse.
+    """
+    inverse = np.stack([np.interp(g, c, curve_x) for g, c in zip(y, curve_y, strict=True)])
+    if scatter <= 0:
+        return inverse
+    fine = np.linspace(curve_x[0], curve_x[-1], 4 * curve_x.size)
+    out = np.empty_like(inverse)
+    for i in range(y.shape[0]):
+        yc = np.interp(fine, curve_x, curve_y[i])
+        x = fine[fine <= top_x[i]]
+        yc = yc[: x.size]
+        logw = -0.5 * ((y[i][:, None] - yc[None, :]) / scatter) ** 2
+        logw -= logw.max(axis=1, keepdims=True)
+        w = np.exp(logw)
+        inv_f = np.exp(-x)[None, :]
+        out[i] = np.log(np.sum(w * inv_f, axis=1) / np.sum(w * inv_f**2, axis=1))
+    # below the curve's foot the reading is mostly noise-free extrapolation: keep the inverse there
+    return np.where(inverse <= fine[0] + 2 * scatter, inverse, out)
 
 
 def keep_previous(directory: Path) -> dict | None:

@@ -1,0 +1,82 @@
+"""The calibration's force estimate under the film's press-to-press scatter (record.expected_log_force).
+
+Checked against a second, plain Monte Carlo written here: forces drawn flat in ln F over the
+fitted range, readings = curve + scatter, and the estimate that minimizes the mean squared
+relative error among the draws whose reading falls near y.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vitac_hw.calibration.fit import CURVE_X
+from vitac_hw.calibration.record import expected_log_force
+
+SCATTER = 0.03
+TOP = np.log(12.0)
+
+
+def knee_curve(f_sat: float, alpha: float = 1.0) -> np.ndarray:
+    """ln G on CURVE_X of a power law with a sharp knee at f_sat (a saturating film)."""
+    f = np.exp(CURVE_X)
+    return alpha * np.log(f / (1 + (f / f_sat) ** 10) ** 0.1)
+
+
+def monte_carlo_estimate(curve: np.ndarray, y: float, rng: np.random.Generator, n: int = 400_000) -> float:
+    x = rng.uniform(CURVE_X[0], TOP, n)
+    reading = np.interp(x, CURVE_X, curve) + rng.normal(0.0, SCATTER, n)
+    near = np.abs(reading - y) < 0.004
+    f = np.exp(x[near])
+    # argmin_c sum (c - f)^2 / f^2  =>  c = sum(1/f) / sum(1/f^2)
+    return float(np.sum(1 / f) / np.sum(1 / f**2))
+
+
+@pytest.mark.parametrize("force", [2.0, 8.0, 9.0, 10.0])
+def test_estimate_matches_an_independent_monte_carlo(force):
+    rng = np.random.default_rng(int(force * 10))
+    curve = knee_curve(8.5)
+    y = float(np.interp(np.log(force), CURVE_X, curve))
+    got = np.exp(expected_log_force(np.array([[y - curve[0]]]), CURVE_X, (curve - curve[0])[None],
+                                    np.array([TOP]), SCATTER))[0, 0]
+    want = monte_carlo_estimate(curve, y, rng)
+    assert got == pytest.approx(want, rel=0.01), (force, got, want)
+
+
+def test_on_the_straight_part_it_is_the_inverse():
+    curve = knee_curve(9.5, alpha=1.1)
+    f = np.array([0.5, 1.0, 3.0, 6.0])
+    y = np.interp(np.log(f), CURVE_X, curve)
+    est = np.exp(expected_log_force((y - curve[0])[None], CURVE_X, (curve - curve[0])[None], np.array([TOP]),
+                                    SCATTER))[0]
+    # the min-relative-error estimate of a lognormal sits 1.5 s^2 below its median, s = scatter / slope
+    assert est == pytest.approx(f * np.exp(-1.5 * (SCATTER / 1.1) ** 2), rel=2e-3)
+
+
+def test_saturated_readings_cost_less_error_than_the_bare_inverse():
+    """Over forces 1-10 N on a unit saturating at 8.3 N, with 3 % scatter, the estimate's relative
+    RMS error is below the bare inverse's, and its bias near the knee is smaller."""
+    rng = np.random.default_rng(5)
+    curve = knee_curve(8.3)
+    table_y = np.linspace(curve[0], curve[-1], 2048)
+    est_x = expected_log_force((table_y - curve[0])[None], CURVE_X, (curve - curve[0])[None], np.array([TOP]),
+                               SCATTER)[0]
+    cm = np.maximum.accumulate(curve + np.arange(curve.size) * 1e-9)
+    f = np.repeat(np.arange(1.0, 11.0), 2000)
+    y = np.interp(np.log(f), CURVE_X, curve) + rng.normal(0.0, SCATTER, f.size)
+    bare = np.minimum(np.exp(np.interp(y, cm, CURVE_X)), 12.0)
+    post = np.exp(np.interp(y, table_y, est_x))
+    rms = lambda e: float(np.sqrt(np.mean(((e - f) / f) ** 2)))  # noqa: E731
+    assert rms(post) < 0.9 * rms(bare), (rms(post), rms(bare))
+    at9 = f == 9.0
+    assert abs(np.mean(post[at9] / 9.0 - 1)) < abs(np.mean(bare[at9] / 9.0 - 1))
+
+
+def test_no_scatter_gives_the_bare_inverse():
+    curve = knee_curve(9.0)
+    cm = np.maximum.accumulate(curve - curve[0] + np.arange(curve.size) * 1e-9)   # as the record passes it
+    y = np.linspace(0.0, cm[-1], 50)
+    got = expected_log_force(y[None], CURVE_X, cm[None], np.array([TOP]), 0.0)[0]
+    f = np.exp(got)
+    assert np.allclose(np.interp(got, CURVE_X, cm), y, atol=1e-6)   # the curve at the estimate is the reading
+    assert np.all(np.diff(f) > 0)

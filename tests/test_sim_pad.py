@@ -194,16 +194,31 @@ def _write_table(path, f, g):
 
 
 def test_table_law_follows_the_csv_for_the_nominal_unit(tmp_path):
-    """With gain 1, alpha 1 and f_sat 9.5 N a unit's curve is the table's (scaled to G(1 N) = 25 uS)."""
+    """With gain 1, alpha 1 and f_sat 9.5 N a unit's curve goes through the table's rows (scaled to
+    G(1 N) = 25 uS), smoothly: no slope jump at a row, as a film's curve has none."""
     f = np.geomspace(0.05, 20, 25)
     g = 1e-5 * f**0.7 / (1 + (f / 7.0) ** 4) ** (0.7 / 4)
     table = tmp_path / "film.csv"
     _write_table(table, f, g)
     p = PadParams.from_seed(2, dead_lines=False, law=f"table:{table}")
     p.gain[:], p.alpha[:], p.f_sat[:] = 1.0, 1.0, 9.5
-    probe = np.array([0.3, 1.0, 2.5, 6.0, 11.0])
-    expect = 25e-6 * np.exp(np.interp(np.log(probe), np.log(f), np.log(g)) - np.interp(0.0, np.log(f), np.log(g)))
-    assert np.allclose(np.exp(_loglog(p, 4, 4, probe)), expect, rtol=1e-9)
+    at_1n = _loglog(p, 4, 4, np.array([1.0]))[0]
+    rows = f[(f > 0.2) & (f < 15)]
+    on_rows = np.exp(_loglog(p, 4, 4, rows) - at_1n)
+    # through every row of the CSV (its ratio to the row nearest 1 N is the table's own)
+    k1 = int(np.argmin(np.abs(np.log(f))))
+    ratio = on_rows / on_rows[np.searchsorted(rows, f[k1])]
+    assert np.allclose(ratio, np.interp(rows, f, g) / g[k1], rtol=2e-5)   # the CSV holds 6 digits
+    assert np.exp(at_1n) == pytest.approx(25e-6, rel=1e-9)
+    # between rows: inside the bracket of its neighbours, and the log-log slope has no jump at a row
+    mid = np.sqrt(rows[:-1] * rows[1:])
+    y_mid = _loglog(p, 4, 4, mid)
+    y_rows = _loglog(p, 4, 4, rows)
+    assert np.all((y_mid > y_rows[:-1]) & (y_mid < y_rows[1:]))
+    h = 1e-4
+    left = (_loglog(p, 4, 4, rows[1:-1]) - _loglog(p, 4, 4, rows[1:-1] * np.exp(-h))) / h
+    right = (_loglog(p, 4, 4, rows[1:-1] * np.exp(h)) - _loglog(p, 4, 4, rows[1:-1])) / h
+    assert np.max(np.abs(left - right)) < 0.01
 
 
 def test_table_law_through_the_url_and_bad_tables_fail_in_one_line(tmp_path):
@@ -232,3 +247,19 @@ def test_table_law_through_the_url_and_bad_tables_fail_in_one_line(tmp_path):
 def test_every_law_draws_the_same_gains_onsets_and_dead_lines():
     a, b = PadParams.from_seed(4), PadParams.from_seed(4, law="curved")
     assert np.array_equal(a.gain, b.gain) and np.array_equal(a.f_sat, b.f_sat) and a.dead_rows == b.dead_rows
+
+
+def test_curved_law_takes_its_mean_curvature_and_the_slope_falls_by_it():
+    """``curved:C``: the log-log slope of a unit falls by 2 c per ln N below the knee (d/dx of -c x^2)."""
+    from vitac_hw.pad.physics import LawError
+
+    p = PadParams.from_seed(4, dead_lines=False, law="curved:0.06")
+    assert np.mean(p.curvature) == pytest.approx(0.06, abs=0.003)
+    x = np.log(np.array([1.0, 2.0, 4.0]))
+    y = _loglog(p, 3, 3, np.exp(x))
+    slopes = np.diff(y) / np.diff(x)   # chords centred at ln 1.41 and ln 2.83
+    fall = (slopes[0] - slopes[1]) / (np.log(2.83) - np.log(1.41))
+    assert fall == pytest.approx(2 * p.curvature[3, 3], rel=0.1)
+    for bad in ("curved:x", "curved:-1", "curved:0.9"):
+        with pytest.raises(LawError, match="curvature"):
+            PadParams.from_seed(0, law=bad)

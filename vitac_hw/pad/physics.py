@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 VCC = 5.0
 R_REF_OHM = 10_000.0      # the sense pull-down on the reading board (docs/board.md explains the choice)
@@ -71,20 +73,45 @@ class ResponseTable:
         return cls(f, g)
 
     def log_curve(self, force: np.ndarray) -> np.ndarray:
-        """ln G(F), linear in log-log between rows; below the table the first slope continues, above it is flat."""
+        """ln G(F) through the rows by a monotone cubic (PCHIP) in log-log; below the table its first
+        slope continues, above it the curve is flat.
+
+        The rows are samples of a film's smooth curve: joined by straight log-log segments its
+        slope would jump at every row, and a saturation onset defined by the slope would sit on
+        whichever row the jump happens to cross the threshold.
+        """
         x = np.log(np.maximum(np.asarray(force, float), 1e-9))
+        curve, x0, y0, slope0 = self._pchip
+        inside = curve(np.clip(x, x0, float(np.log(self.force_n[-1]))))
+        return np.where(x < x0, y0 + slope0 * (x - x0), inside)
+
+    @cached_property
+    def _pchip(self) -> tuple[PchipInterpolator, float, float, float]:
+        """The interpolant (built once: the rig evaluates the curve for every frame)."""
         xf, yf = np.log(self.force_n), np.log(self.conductance_s)
-        slope0 = (yf[1] - yf[0]) / (xf[1] - xf[0])
-        return np.where(x < xf[0], yf[0] + slope0 * (x - xf[0]), np.interp(x, xf, yf))
+        curve = PchipInterpolator(xf, yf, extrapolate=False)
+        return curve, float(xf[0]), float(yf[0]), float(curve.derivative()(xf[0]))
 
 
-def parse_law(law: str) -> tuple[str, ResponseTable | None]:
-    """``powerlaw``, ``curved``, ``soft`` or ``table:PATH`` -> (family, table)."""
+def parse_law(law: str) -> tuple[str, ResponseTable | None, float]:
+    """``powerlaw``, ``curved[:C]``, ``soft`` or ``table:PATH`` -> (family, table, mean curvature).
+
+    ``curved:C`` sets the mean log-log curvature (per ln^2 N) of the ``curved`` family, e.g. the
+    calibration issue's 0.06 and 0.12; the unit-to-unit spread stays ``CURVATURE[1]``.
+    """
     if law.startswith("table:"):
-        return "table", ResponseTable.load(law[len("table:"):])
+        return "table", ResponseTable.load(law[len("table:"):]), CURVATURE[0]
+    if law.startswith("curved:"):
+        try:
+            c = float(law[len("curved:"):])
+        except ValueError:
+            c = float("nan")
+        if not 0.0 <= c <= 0.5:
+            raise LawError(f"law {law!r}: the curvature after 'curved:' must be a number from 0 to 0.5")
+        return "curved", None, c
     if law not in LAWS:
-        raise LawError(f"unknown response law {law!r}: use {', '.join(LAWS)} or table:PATH")
-    return law, None
+        raise LawError(f"unknown response law {law!r}: use {', '.join(LAWS)}, curved:C or table:PATH")
+    return law, None, CURVATURE[0]
 
 
 def sense_voltages(conductance: np.ndarray, r_ref: float = R_REF_OHM) -> np.ndarray:
@@ -137,7 +164,7 @@ class PadParams:
         from their own random stream, so a seed draws the same gains, onsets and dead lines
         whatever the law.
         """
-        family, table = parse_law(law)
+        family, table, mean_curvature = parse_law(law)
         rng = np.random.default_rng([0x5EED, seed])
         shape = (rows, cols)
         gain = np.exp(rng.normal(0.0, 0.18, shape))   # ~ +-20 % (1 sigma)
@@ -155,7 +182,7 @@ class PadParams:
                 dead_cols.append(int(rng.integers(cols)))
         drift = float(rng.normal(0.5, 0.2))
         shape_rng = np.random.default_rng([0x5EED, seed, 1])
-        curvature = np.clip(shape_rng.normal(*CURVATURE, shape), 0.0, None)
+        curvature = np.clip(shape_rng.normal(mean_curvature, CURVATURE[1], shape), 0.0, None)
         return cls(rows, cols, gain, alpha, f_sat, g_leak, offset, dead_rows, dead_cols,
                    drift_lsb_per_min=drift, law=family, curvature=curvature, table=table)
 

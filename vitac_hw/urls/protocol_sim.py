@@ -11,7 +11,7 @@ Every command that takes ``--port`` works on it unchanged. Options:
   its ASCII format from reset, ignoring commands),
   ``boot=S`` (bootloader time after opening: default 1.4-1.6 s fixed by the seed, like a Nano's
   optiboot after the DTR reset; ``boot=0`` starts at once; in ``clock=virtual`` it passes in rig time),
-  ``law=powerlaw|curved|soft|table:PATH`` (the pad's response family; a table is a CSV
+  ``law=powerlaw|curved[:C]|soft|table:PATH`` (the pad's response family; a table is a CSV
   ``force_n,conductance_s`` of the nominal unit curve, docs/simulator.md).
 - gauge: ``sim://gauge?rig=NAME&proto=mark10|imada`` reads the indenter force of rig NAME; the
   gauge's settings and faults are options too (``vitac_hw.sim.gauge.OPTIONS``, docs/calibration.md).

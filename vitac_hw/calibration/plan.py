@@ -30,7 +30,7 @@ class SessionConfig:
     units: int = 10
     presses: int = 6          # many short presses: the film's press-to-press scatter averages out
     unit_forces: list[float] = field(default_factory=lambda: staircase(14))
-    check_presses: int = 4   # held-out presses per unit: 2 leave the error figure itself too noisy
+    check_presses: int = 8   # held-out presses per unit: fewer leave the error figure itself too noisy (docs)
     unload_forces: list[float] = field(default_factory=lambda: [10.0, 8.0, 6.0, 4.0, 3.0, 2.0, 1.0])
     check_forces: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
     loads: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0, 11.0])

@@ -45,8 +45,9 @@ def calibrate(
     units: int = typer.Option(10, "--units", min=1, max=64, help="Units to characterize, spread over the pad."),
     presses: int = typer.Option(6, "--presses", min=1, max=12, help="Loading presses per characterized unit."),
     levels: int = typer.Option(14, "--points", min=8, max=64, help="Force levels per unit press, 0.1-12 N."),
-    check_presses: int = typer.Option(4, "--check-presses", min=1, max=5,
-                                      help="Held-out presses per unit (they measure the force error)."),
+    check_presses: int = typer.Option(8, "--check-presses", min=1, max=12,
+                                      help="Held-out presses per unit (they measure the force error; fewer "
+                                           "make the figure itself noisier)."),
     loads: str = typer.Option("1,3,5,11", "--loads", help="Block-consistency loads (N), comma-separated."),
     check_load: float = typer.Option(None, "--check-load", help="Verification-pass load (default: heaviest)."),
     crosstalk: bool = typer.Option(None, "--crosstalk/--no-crosstalk", help="Multi-contact cross-talk check (needs a "

@@ -101,3 +101,25 @@ def test_free_space_penalty_rejects_poses_through_a_quiet_pad(key_and_field):
     # Behind the pad (inside the finger) the object cannot be either.
     behind = pf.costs(Observation(contacts, behind=np.array([[0.0, 0.0, -0.5]])))
     assert (behind - without > 0.3).all()
+
+
+def test_a_mode_is_where_its_particles_are_not_where_its_seed_fell():
+    """After resampling every weight is equal, so a mode's seed is an arbitrary particle, often in the
+    tail of the cloud. Gates around that seed alone cut the cloud off-centre and the mode's pose leans
+    toward the seed by a degree or two (the peg's tilt: the medians of two runs on the same grasps
+    differed by 1.7x). Re-centred on their members, the gates find the cloud's centre from any seed."""
+    field = build_field(hex_key().mesh, margin=2.0)
+    truth_r = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    truth_t = np.array([5.0, -2.0, 1.0])
+    rot_err, trans_err = [], []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        pf = ParticleFilter(field, np.zeros(3), FilterConfig(particles=2000), seed=0)
+        pf.R = Rotation.from_rotvec(rng.normal(0.0, np.radians(3.0), (2000, 3))).as_matrix() @ truth_r
+        pf.t = rng.normal(0.0, [3.0, 1.0, 1.0], (2000, 3)) + truth_t        # broad along x, like a slide
+        best = pf.modes()[0]
+        rot_err.append(rotation_error_deg(best.pose[:3, :3], truth_r))
+        trans_err.append(np.linalg.norm(best.pose[:3, 3] - truth_t))
+    # The mean of 2,000 draws of 3 deg lies within ~0.15 deg of the truth; seeded gates alone: up to 2.4 deg.
+    assert max(rot_err) < 0.5, rot_err
+    assert np.median(trans_err) < 0.8, trans_err

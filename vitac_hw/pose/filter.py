@@ -44,6 +44,7 @@ class FilterConfig:
     mode_trans_mm: float = 4.0       # particles within this of a mode's seed belong to it ...
     mode_rot_deg: float = 8.0        # ... and within this rotation
     mode_min_weight: float = 0.02    # modes lighter than this are not reported
+    mode_shifts: int = 3             # times a mode's gates are re-centred on its members' mean
 
 
 @dataclass(frozen=True)
@@ -201,13 +202,19 @@ class ParticleFilter:
                 break
             cand = np.flatnonzero(free)
             s = cand[np.argmax(self.weights[cand])]
-            near = np.linalg.norm(centres[cand] - centres[s], axis=1) <= c.mode_trans_mm
-            aligned = self._aligned(self.R[cand], self.R[s])
-            cos = (np.einsum("nij,ij->n", aligned, self.R[s]) - 1.0) / 2.0
-            keep = near & (cos >= cos_lim)
-            members = cand[keep]
+            ref_c, ref_r = centres[s], self.R[s]
+            members = cand[:0]                     # the seed is always its own first member
+            for _ in range(c.mode_shifts + 1):     # mean shift: the gates move to their members' mean
+                near = np.linalg.norm(centres[cand] - ref_c, axis=1) <= c.mode_trans_mm
+                aligned = self._aligned(self.R[cand], ref_r)
+                cos = (np.einsum("nij,ij->n", aligned, ref_r) - 1.0) / 2.0
+                keep = near & (cos >= cos_lim)
+                if not keep.any() or np.array_equal(cand[keep], members):
+                    break
+                members, mode = cand[keep], self._mode_of(cand[keep], aligned[keep], centres)
+                ref_c, ref_r = mode.pose[:3, :3] @ self.centre + mode.pose[:3, 3], mode.pose[:3, :3]
             free[members] = False
-            found.append(self._mode_of(members, aligned[keep], centres))
+            found.append(mode)
         found.sort(key=lambda m: -m.weight)
         # Light modes are noise, but a very spread posterior still reports its heaviest cluster.
         return [m for k, m in enumerate(found[:max_modes]) if k == 0 or m.weight >= c.mode_min_weight]

@@ -95,6 +95,7 @@ class ParticleFilter:
         self.centre = np.asarray(centre, float)        # object-frame point whose position modes are compared by
         # Poses a symmetry maps onto each other are one mode; ``centre`` must lie on its axis.
         self.symmetry = symmetry if symmetry is not None and not symmetry.trivial else None
+        self._turns = self.symmetry.turns() if self.symmetry is not None else np.eye(3)[None]
         self.rng = np.random.default_rng(seed)
         n = self.config.particles
         self.R = np.tile(np.eye(3), (n, 1, 1))
@@ -228,7 +229,7 @@ class ParticleFilter:
             q = Rotation.from_matrix(np.einsum("nji,jk->nik", R, ref)).as_quat()
             twist = 2.0 * np.arctan2(q[:, :3] @ sym.axis, q[:, 3])
             return R @ Rotation.from_rotvec(np.outer(twist, sym.axis)).as_matrix()
-        turns = sym.turns()
+        turns = self._turns
         cos = np.einsum("nij,kjl,il->nk", R, turns, ref)                    # tr(R S_k ref^T) per turn
         return R @ turns[np.argmax(cos, axis=1)]
 

@@ -4,7 +4,7 @@ Each built-in shape is written as an STL in an arbitrary (seeded) file frame, th
 CAD export arrives, with a grasp file beside it that holds the same physical grasp. The mesh
 path must find its frame, its grid, its symmetry and its metrics' axis by itself; both are
 then tracked on the same seeded grasps. Fewer, shorter grasps and fewer particles than the
-documented sweep (docs/pose.md: 20 grasps, 2,000 particles, all phases), so the ratio gets a
+documented sweep (docs/pose.md: 40 grasps, 2,000 particles, all phases), so the ratio gets a
 small absolute slack here on top of the 1.25x.
 """
 

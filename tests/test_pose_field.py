@@ -146,3 +146,25 @@ def test_tilted_mesh_gets_a_grid_along_its_own_edges(box_field):
     err = np.abs(field.distance(local @ rot.T + tf[:3, 3]) - true)
     near = np.abs(true) < 2.0
     assert np.median(err[near]) < 0.03 and np.percentile(err[near], 99) < 0.15
+
+
+def test_a_tilted_peg_reads_the_distances_of_the_upright_one():
+    """The 48-sided peg drawn tilted and shifted in its file gets a grid whose nodes fall elsewhere
+    on its curved faces: near the surface, where the likelihood lives, it must still read what the
+    built-in's grid reads (measured: median 0.002 mm, 99th percentile 0.014 mm; sigma is 0.7 mm), or
+    a mesh would track worse than the same built-in shape."""
+    from scipy.spatial.transform import Rotation
+
+    from vitac_hw.pose.objects import peg
+
+    upright = peg().mesh
+    tf = np.eye(4)
+    tf[:3, :3], tf[:3, 3] = Rotation.random(random_state=3).as_matrix(), [12.0, -30.0, 7.0]
+    tilted = upright.copy()
+    tilted.apply_transform(tf)
+    a, b = build_field(upright, margin=3.0), build_field(tilted, margin=3.0)
+    assert not np.allclose(b.rotation, np.eye(3))                                # a grid of its own
+    pts, face = trimesh.sample.sample_surface(upright, 20000, seed=4)
+    pts = pts + upright.face_normals[face] * np.random.default_rng(0).uniform(-1.0, 2.0, (20000, 1))
+    diff = np.abs(a.distance(pts) - b.distance(pts @ tf[:3, :3].T + tf[:3, 3]))
+    assert np.median(diff) < 0.005 and np.percentile(diff, 99) < 0.05

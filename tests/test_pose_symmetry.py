@@ -40,7 +40,9 @@ def test_detected_symmetry_matches_the_construction(make, order, axis):
         assert sym.source == "none"
         return
     assert sym.source == "detected"
-    assert abs((rot.T @ sym.axis) @ axis) == pytest.approx(1.0, abs=1e-3)
+    # within 0.01 deg: a detected axis a little off the true one would turn a peg's unobservable spin
+    # into a tilt the metrics count and the clustering splits
+    assert np.degrees(np.arccos(min(1.0, abs((rot.T @ sym.axis) @ axis)))) < 0.01
     assert np.allclose(sym.point, mesh.center_mass, atol=1e-6)
 
 

@@ -44,6 +44,7 @@ class FilterConfig:
     mode_trans_mm: float = 4.0       # particles within this of a mode's seed belong to it ...
     mode_rot_deg: float = 8.0        # ... and within this rotation
     mode_min_weight: float = 0.02    # modes lighter than this are not reported
+    mode_shifts: int = 3             # times a mode's gates are re-centred on its members' mean
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ class ParticleFilter:
         self.centre = np.asarray(centre, float)        # object-frame point whose position modes are compared by
         # Poses a symmetry maps onto each other are one mode; ``centre`` must lie on its axis.
         self.symmetry = symmetry if symmetry is not None and not symmetry.trivial else None
+        self._turns = self.symmetry.turns() if self.symmetry is not None else np.eye(3)[None]
         self.rng = np.random.default_rng(seed)
         n = self.config.particles
         self.R = np.tile(np.eye(3), (n, 1, 1))
@@ -201,13 +203,19 @@ class ParticleFilter:
                 break
             cand = np.flatnonzero(free)
             s = cand[np.argmax(self.weights[cand])]
-            near = np.linalg.norm(centres[cand] - centres[s], axis=1) <= c.mode_trans_mm
-            aligned = self._aligned(self.R[cand], self.R[s])
-            cos = (np.einsum("nij,ij->n", aligned, self.R[s]) - 1.0) / 2.0
-            keep = near & (cos >= cos_lim)
-            members = cand[keep]
+            ref_c, ref_r = centres[s], self.R[s]
+            members = cand[:0]                     # the seed is always its own first member
+            for _ in range(c.mode_shifts + 1):     # mean shift: the gates move to their members' mean
+                near = np.linalg.norm(centres[cand] - ref_c, axis=1) <= c.mode_trans_mm
+                aligned = self._aligned(self.R[cand], ref_r)
+                cos = (np.einsum("nij,ij->n", aligned, ref_r) - 1.0) / 2.0
+                keep = near & (cos >= cos_lim)
+                if not keep.any() or np.array_equal(cand[keep], members):
+                    break
+                members, mode = cand[keep], self._mode_of(cand[keep], aligned[keep], centres)
+                ref_c, ref_r = mode.pose[:3, :3] @ self.centre + mode.pose[:3, 3], mode.pose[:3, :3]
             free[members] = False
-            found.append(self._mode_of(members, aligned[keep], centres))
+            found.append(mode)
         found.sort(key=lambda m: -m.weight)
         # Light modes are noise, but a very spread posterior still reports its heaviest cluster.
         return [m for k, m in enumerate(found[:max_modes]) if k == 0 or m.weight >= c.mode_min_weight]
@@ -221,7 +229,7 @@ class ParticleFilter:
             q = Rotation.from_matrix(np.einsum("nji,jk->nik", R, ref)).as_quat()
             twist = 2.0 * np.arctan2(q[:, :3] @ sym.axis, q[:, 3])
             return R @ Rotation.from_rotvec(np.outer(twist, sym.axis)).as_matrix()
-        turns = sym.turns()
+        turns = self._turns
         cos = np.einsum("nij,kjl,il->nk", R, turns, ref)                    # tr(R S_k ref^T) per turn
         return R @ turns[np.argmax(cos, axis=1)]
 

@@ -24,6 +24,9 @@
  *     are sent at their scheduled times; with --pty the UART is also a pseudo-terminal (its path is
  *     printed on stderr) that pyserial opens like a real board, and the simulation is paced to
  *     wall-clock time;
+ *   - the run ends after --ms of simulated time, with exit status 0 (see main() on why simavr's
+ *     uart_pty_stop is not called), and at once when the process that started it dies
+ *     (PR_SET_PDEATHSIG): an orphaned board must not keep a pty and a core busy;
  *   - the boot (nano_boot.c): --bootloader HEX loads a real bootloader with a Nano's fuses, so every
  *     reset runs it first; opening the pty resets the board as the Nano's DTR auto-reset does, and
  *     --dtr-ms T does the same at simulated time T in a scripted run.
@@ -56,6 +59,8 @@
 #include "nano_boot.h"
 #include "usart_tx.h"
 #include <poll.h>
+#include <signal.h>
+#include <sys/prctl.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -510,6 +515,13 @@ int main(int argc, char **argv)
     int pty = 0;
     if (argc == 4 && !strcmp(argv[1], "--adc-table"))
         return adc_table(argv[2], argv[3]);
+    /* Die with the parent (SIGKILL: nothing here needs cleaning up that the kernel does not close),
+     * and stop on SIGTERM even if the parent's shell had it ignored. PR_SET_PDEATHSIG fires when
+     * the thread that forked us exits; the getppid() check covers a parent gone before prctl. */
+    pid_t parent = getppid();
+    if (prctl(PR_SET_PDEATHSIG, SIGKILL) == 0 && getppid() != parent)
+        return 1;
+    signal(SIGTERM, SIG_DFL);
     B.map_rows = B.map_cols = 16;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -663,8 +675,10 @@ int main(int argc, char **argv)
             fprintf(stderr, "mem[0x%x] = 0x%02x\n", a, B.avr->data[a]);
             while (*s == ',') s++;
         }
-    if (pty)
-        uart_pty_stop(&pty_part);
+    /* simavr's uart_pty_stop() stops its thread with pthread_kill(SIGINT): with SIGINT at its default
+     * that kills the whole process (exit 130, no summary), and with SIGINT ignored, as in a background
+     * job of a non-interactive shell, the thread never ends and the harness hangs in pthread_join
+     * forever. The pty thread holds nothing that needs an orderly end, so the process exit ends it. */
     if (B.tx)
         fclose(B.tx);
     if (B.tx_times)

@@ -118,7 +118,8 @@ def sim_cmd(
                              "firmware, `make -C firmware official-ascii`, or another sketch's ELF)."),
     wiring: str = typer.Option("vitac", "--wiring", callback=_board, help=BOARD_HELP),
     pty: bool = typer.Option(False, "--pty", help="Serve the board's UART on a pseudo-terminal, paced to wall-clock "
-                             "time; its path is the first line on stdout (open it with --port PATH)."),
+                             "time; its path is the first line on stdout (open it with --port PATH). Ctrl-C or SIGTERM "
+                             "stops it."),
     seconds: float = typer.Option(10.0, "--seconds", min=0.001, help="How long the board runs (simulated seconds)."),
     spot: str = typer.Option("5,9", "--spot", help="The pressed-spot scene: ROW,COL of the pressed unit (driven "
                              "line, sense line)."),
@@ -137,14 +138,18 @@ def sim_cmd(
         fail(f"--spot must be ROW,COL (two integers), not {spot!r}")
     maps = pressed_spot_maps(row, col)
     if pty:
+        import signal
         import time
 
-        with board_pty(elf, seconds, maps, wiring=wiring) as path:
-            print(path, flush=True)
-            try:
+        # SIGTERM (a service manager, a test, `kill`) ends the run like Ctrl-C does: leaving the block
+        # stops the harness, which would otherwise outlive this process for the rest of --seconds.
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
+        try:
+            with board_pty(elf, seconds, maps, wiring=wiring) as path:
+                print(path, flush=True)
                 time.sleep(seconds)
-            except KeyboardInterrupt:
-                pass
+        except KeyboardInterrupt:
+            pass
         return
     run = run_board(elf, seconds, maps, wiring=wiring)
     if out is not None:

@@ -126,7 +126,8 @@ def board_pty(elf: Path, duration_s: float, maps: np.ndarray, harness: Path | No
               bootloader: str | None = None, wiring: str = "vitac") -> Iterator[str]:
     """The simulated board behind a pseudo-terminal, paced to wall-clock time: yields its path,
     which pyserial opens like a real board's port (opening it resets the board, as DTR does on a
-    Nano). The board runs for ``duration_s``; ``bootloader`` as for run_board."""
+    Nano). The board runs for ``duration_s``; ``bootloader`` as for run_board. However the block
+    ends, the harness is stopped and reaped; if this process dies first, the harness dies with it."""
     harness = harness or build_harness()
     with tempfile.TemporaryDirectory(prefix="vitac-pty-") as tmp:
         maps_path = Path(tmp) / "maps.f64"
@@ -146,5 +147,17 @@ def board_pty(elf: Path, duration_s: float, maps: np.ndarray, harness: Path | No
                 raise UserError("simulated board did not open a pty")
             yield path
         finally:
-            proc.terminate()
-            proc.wait(timeout=5)
+            _stop_harness(proc)
+
+
+def _stop_harness(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """End a harness we started and reap it: SIGTERM, then SIGKILL if it has not gone within ``grace_s``."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    if proc.stderr is not None:
+        proc.stderr.close()

@@ -364,3 +364,34 @@ def test_the_ros_python_gets_this_checkout_and_the_venvs_numpy():
     assert Path(numpy_file) == Path(venv_numpy.__file__)
     assert Path(package_file) == Path(vitac_hw.__file__)
     assert not rospy_file.startswith(str(Path(sys.prefix)))  # rospy is Debian's, not the venv's
+
+
+def test_a_board_silent_at_start_is_waited_for_not_given_up(capsys):
+    """No ROS needed: the node's first open of a board that does not answer INFO in time (here one whose
+    bootloader takes 4 s, longer than the first 3 s wait, as a starved host may see any board) retries
+    as a lost board does, says what it waits for, and does not count that as a reconnect."""
+    import threading
+
+    from vitac_hw.ros.node import _open_board
+
+    stream = _open_board("sim://silent?boot=4", 2_000_000, 0, threading.Event())
+    try:
+        assert stream is not None and stream.info is not None and stream.info.pad_id == "silent"
+        assert stream.reconnects == 0
+        assert stream.queue.get(timeout=120).frame.samples.shape == (16, 16)  # it streams: a frame arrives
+    finally:
+        stream.stop()
+    err = capsys.readouterr().err
+    assert "waiting for sim://silent?boot=4 (attempt 1): no INFO reply" in err, err
+    assert "waiting 6 s for INFO" in err, err
+
+
+def test_a_node_stopped_while_it_waits_for_a_board_opens_nothing(capsys):
+    import threading
+
+    from vitac_hw.ros.node import NodeConfig, _open_boards
+
+    stop = threading.Event()
+    stop.set()  # Ctrl-C came while the board was still silent
+    assert _open_boards(NodeConfig(ports=["sim://mute?boot=10"]), stop) is None
+    assert capsys.readouterr().err.count("waiting for sim://mute") == 1  # no reopening after the stop

@@ -74,6 +74,11 @@ class OfficialSketch(UserError):
     """The port streams the official 3D-ViTac sketch's ASCII format: there is no INFO to wait for."""
 
 
+class BoardSilent(UserError):
+    """The port opened but no INFO came back in time (still booting, starved of CPU, wrong firmware or
+    baud), or it went away while we waited: what a live reader retries, unlike a port that cannot open."""
+
+
 def await_info(port: serial.SerialBase, wait_s: float = BOOT_WAIT_S, decoder: Decoder | AutoDecoder | None = None,
                on_data=None, write=None, on_message=None) -> tuple[P.Info, float]:
     """Send INFO every INFO_RESEND_S until the board answers (it may still be in its bootloader
@@ -90,7 +95,7 @@ def await_info(port: serial.SerialBase, wait_s: float = BOOT_WAIT_S, decoder: De
     while True:
         now = time.monotonic()
         if now >= deadline:
-            raise UserError(f"no INFO reply from {port.port} within {wait_s:.1f} s (INFO sent every "
+            raise BoardSilent(f"no INFO reply from {port.port} within {wait_s:.1f} s (INFO sent every "
                             f"{INFO_RESEND_S * 1e3:.0f} ms): is it a vitac-hw board with protocol v{P.VERSION} "
                             f"firmware (`vitac-hw firmware flash`) or the official 3D-ViTac sketch, at the right "
                             f"baud rate (--baud, default {DEFAULT_BAUD})?")
@@ -100,7 +105,7 @@ def await_info(port: serial.SerialBase, wait_s: float = BOOT_WAIT_S, decoder: De
                 next_send = now + INFO_RESEND_S
             data = port.read(max(1, port.in_waiting or 64))
         except (serial.SerialException, OSError) as exc:  # unplugged while it boots: a reconnect retries
-            raise UserError(f"lost {port.port} while waiting for its INFO reply: {exc}") from None
+            raise BoardSilent(f"lost {port.port} while waiting for its INFO reply: {exc}") from None
         host_time = time.time()
         if on_data is not None and data:
             on_data(data)
@@ -173,10 +178,11 @@ class BoardStream:
         self._lock = threading.Lock()
         self._stop_acked = False
 
-    def start(self, wait: float = 3.0) -> BoardStream:
-        """Open the port (the first time in the caller's thread, so errors surface here) and start."""
+    def start(self, wait_s: float = BOOT_WAIT_S) -> BoardStream:
+        """Open the port (the first time in the caller's thread, so errors surface here), wait up to
+        ``wait_s`` for INFO (BoardSilent if none comes) and start."""
         self._port = open_port(self.url, self.baud)
-        self._handshake()
+        self._handshake(wait_s)
         self._thread.start()
         return self
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from vitac_hw.errors import UserError
-from vitac_hw.io.stream import DEFAULT_BAUD, BoardStream, TimedFrame
+from vitac_hw.io.stream import BOOT_WAIT_S, DEFAULT_BAUD, BoardSilent, BoardStream, TimedFrame
 from vitac_hw.ros.clock import OnlineClock
 from vitac_hw.ros.topics import (
     FORCE_ENCODING,
@@ -40,6 +40,11 @@ from vitac_hw.ros.topics import (
 DIAGNOSTICS_PERIOD_S = 1.0
 QUEUE_SECONDS = 1.0  # publisher queues hold about this much of a board's frames
 MAX_BATCH = 64       # frames handled together when the node falls behind (calibration is per batch)
+# A board silent at start is reopened after OPEN_PAUSE_S, doubling up to OPEN_PAUSE_MAX_S, and each
+# INFO wait doubles from BOOT_WAIT_S up to OPEN_WAIT_MAX_S (a starved host may need more than one boot).
+OPEN_PAUSE_S = 0.5
+OPEN_PAUSE_MAX_S = 8.0
+OPEN_WAIT_MAX_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -240,15 +245,43 @@ def _check_master() -> str:
     return uri
 
 
-def _open_boards(cfg: NodeConfig) -> list[BoardStream]:
+def _open_board(url: str, baud: int, index: int, stop: threading.Event) -> BoardStream | None:
+    """Open one board and wait for its INFO, which names its topics.
+
+    A board that opens but does not answer (still in its bootloader while a loaded machine starves
+    us, being flashed, the wrong firmware) is waited for as a lost board is: reopened after a pause,
+    each pause and INFO wait longer than the last, every attempt logged with what is missing. A port
+    that cannot open at all (a typo, no permission) fails at once. None if the node is stopped meanwhile."""
+    pause, wait, attempt = OPEN_PAUSE_S, BOOT_WAIT_S, 1
+    while True:
+        try:
+            return BoardStream(url, baud, index, low_latency=True).start(wait)
+        except BoardSilent as exc:
+            next_wait = min(2 * wait, OPEN_WAIT_MAX_S)
+            print(f"vitac-hw ros: waiting for {url} (attempt {attempt}): {exc} Reopening it in {pause:.1f} s, "
+                  f"then waiting {next_wait:.0f} s for INFO; Ctrl-C stops.", file=sys.stderr, flush=True)
+        if stop.wait(pause):
+            return None
+        pause, wait, attempt = min(2 * pause, OPEN_PAUSE_MAX_S), next_wait, attempt + 1
+
+
+def _open_boards(cfg: NodeConfig, stop: threading.Event) -> list[BoardStream] | None:
+    """Every board, in port order; None (with those opened so far closed) if the node is stopped first."""
     streams: list[BoardStream] = []
     try:
         for i, url in enumerate(cfg.ports):
-            streams.append(BoardStream(url, cfg.baud, i, low_latency=True).start())
+            st = _open_board(url, cfg.baud, i, stop)
+            if st is None:
+                break
+            streams.append(st)
     except UserError:
-        for s in streams:
-            s.stop()
+        for st in streams:
+            st.stop()
         raise
+    if len(streams) < len(cfg.ports):
+        for st in streams:
+            st.stop()
+        return None
     return streams
 
 
@@ -273,16 +306,18 @@ def run_node(cfg: NodeConfig) -> dict[str, Any]:
 
     cfg.check()
     _check_master()
-    streams = _open_boards(cfg)
     stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):  # from here on, also while waiting for a silent board
+        signal.signal(sig, lambda *_: stop.set())
+    streams = _open_boards(cfg, stop) or []
     boards: list[BoardPublisher] = []
     try:
+        if stop.is_set():
+            return _summary(cfg, boards)
         cals = _load_calibrations(cfg, streams)
         pad_ids = [st.info.pad_id if st.info else "" for st in streams]
         names = unique_pad_names(pad_ids)
         rospy.init_node(cfg.name, anonymous=False, disable_signals=True)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
         diag = rospy.Publisher("diagnostics", DiagnosticArray, queue_size=10)
         for i, (st, pad, cal) in enumerate(zip(streams, names, cals, strict=True)):
             fps = 1e6 / st.info.period_us if st.info and st.info.period_us else 300.0
@@ -312,6 +347,11 @@ def run_node(cfg: NodeConfig) -> dict[str, Any]:
             st.stop()
         if rospy.core.is_initialized():
             rospy.signal_shutdown("vitac-hw ros stopped")
+    return _summary(cfg, boards)
+
+
+def _summary(cfg: NodeConfig, boards: list[BoardPublisher]) -> dict[str, Any]:
+    """What was published (with ``as_json`` also printed): per board and per topic."""
     summary = {"node": f"/{cfg.name}", "boards": [b.summary() for b in boards],
                "topics": {k: v for b in boards for k, v in b.stats.published.items()}}
     if cfg.as_json:

@@ -100,7 +100,7 @@ def test_official_format_board_in_the_twin_decodes_to_the_injected_maps(harness)
 def test_firmware_sim_pty_serves_a_pressed_spot(harness, wiring):
     elf = build_official_ascii()
     proc = subprocess.Popen([sys.executable, "-m", "vitac_hw", "firmware", "sim", "--elf", str(elf), "--wiring",
-                             wiring, "--pty", "--seconds", "4", "--spot", "11,3"], stdout=subprocess.PIPE, text=True)
+                             wiring, "--pty", "--seconds", "120", "--spot", "11,3"], stdout=subprocess.PIPE, text=True)
     try:
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/")
@@ -114,8 +114,8 @@ def test_firmware_sim_pty_serves_a_pressed_spot(harness, wiring):
         peak = np.unravel_index(np.argmax(np.mean(frames, axis=0)), (16, 16))
         assert tuple(int(x) for x in peak) == (11, 3)
     finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+        proc.terminate()  # the board would serve 120 s (a bound that a loaded machine cannot reach); it stops now
+        proc.wait(timeout=60)
 
 
 def test_board_pinmap_checks_the_official_wiring(tmp_path):

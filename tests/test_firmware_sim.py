@@ -18,7 +18,7 @@ import pytest
 from conftest import require_tool
 
 from vitac_hw import protocol as P
-from vitac_hw.codec import Ack, decode_bytes
+from vitac_hw.codec import Ack, Decoder, decode_bytes
 from vitac_hw.firmware.build import build_firmware, build_harness
 from vitac_hw.firmware.simboard import run_board
 from vitac_hw.pad.physics import adc_code
@@ -268,14 +268,16 @@ def test_board_behind_a_pty_streams_to_pyserial(fw, harness):
         info, _ = await_info(port, wait_s=60)  # opening resets the board (DTR); INFO is resent until it answers
         assert info.rows == 16
         port.write(P.cmd_start())
-        data = bytearray()
+        dec, frames, replies = Decoder(), [], []
         deadline = time.monotonic() + 60  # bounds a hang only: the test counts frames, not seconds
-        while len(data) < 40 * P.frame_size(16, 16) and time.monotonic() < deadline:
-            data += port.read(8192)
+        while len(frames) < 40 and time.monotonic() < deadline:
+            for msg in dec.feed(port.read(8192)):
+                (frames if isinstance(msg, P.Frame) else replies).append(msg)
         port.close()
-    dec = decode_bytes(bytes(data))
-    assert isinstance(dec.replies[0], Ack)
-    # simavr's uart_pty drops bytes when its FIFO fills (a loaded host reads late): every frame that
-    # does arrive must carry the map of its own sequence number.
-    n = len(dec.batch)
-    assert n >= 35 and np.array_equal(dec.batch.samples, adc_code(maps[dec.batch.seq.astype(int) % 5]))
+    assert replies and isinstance(replies[0], Ack)
+    # simavr's uart_pty drops bytes when its FIFO fills (a loaded host reads late), which costs the
+    # frames they belonged to (the CRC rejects them): 40 frames must arrive intact, and each must carry
+    # the map of its own sequence number.
+    assert len(frames) >= 40, f"only {len(frames)} intact frames within the hang bound"
+    for f in frames:
+        assert np.array_equal(f.samples, adc_code(maps[f.seq % 5])), f"frame {f.seq}"

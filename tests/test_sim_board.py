@@ -113,7 +113,9 @@ HANG_S = 120.0  # only bounds a hang: every wait below ends on its condition
 
 
 def test_stream_survives_unplug_and_replug():
-    s = BoardStream("sim://simplug?boot=0&seed=4&unplug_after=0.3&unplug_for=0.4").start()
+    # the cable is out for 2 s of the (real-time) rig clock: a reader starved by a loaded machine for a
+    # good part of that still reads while it is out, so the unplug is seen; the rest is counted in frames
+    s = BoardStream("sim://simplug?boot=0&seed=4&unplug_after=0.3&unplug_for=2").start()
     try:
         deadline = time.monotonic() + HANG_S
         seen_after = 0
@@ -153,7 +155,7 @@ def test_loop_port_streams_through_the_same_reader():
     try:
         frames = b"".join(P.encode_frame(i, 1000 * i, np.full((16, 16), i)) for i in range(5))
         s._port.write(b"noise" + frames)
-        got = [s.queue.get(timeout=2) for _ in range(5)]
+        got = [s.queue.get(timeout=HANG_S) for _ in range(5)]
     finally:
         s.stop()
     assert [g.frame.seq for g in got] == list(range(5)) and got[4].samples.max() == 4

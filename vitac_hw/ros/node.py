@@ -258,8 +258,8 @@ def _open_board(url: str, baud: int, index: int, stop: threading.Event) -> Board
             return BoardStream(url, baud, index, low_latency=True).start(wait)
         except BoardSilent as exc:
             next_wait = min(2 * wait, OPEN_WAIT_MAX_S)
-            print(f"vitac-hw ros: waiting for {url} (attempt {attempt}): {exc} Reopening it in {pause:.1f} s, "
-                  f"then waiting {next_wait:.0f} s for INFO; Ctrl-C stops.", file=sys.stderr, flush=True)
+            print(f"vitac-hw ros: waiting for {url} (attempt {attempt}): {str(exc).rstrip('.?')}; reopening it in "
+                  f"{pause:.1f} s, then waiting {next_wait:.0f} s for INFO (Ctrl-C stops)", file=sys.stderr, flush=True)
         if stop.wait(pause):
             return None
         pause, wait, attempt = min(2 * pause, OPEN_PAUSE_MAX_S), next_wait, attempt + 1

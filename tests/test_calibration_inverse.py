@@ -80,3 +80,21 @@ def test_no_scatter_gives_the_bare_inverse():
     f = np.exp(got)
     assert np.allclose(np.interp(got, CURVE_X, cm), y, atol=1e-6)   # the curve at the estimate is the reading
     assert np.all(np.diff(f) > 0)
+
+
+def test_frame_drift_is_the_readout_shift_the_simulation_added():
+    """A frame = the pad's noise-free voltages under a press (its column dimmed by the shared pull-down)
+    plus a readout shift the test picks: frame_drift finds that shift; with every line loaded it gives 0."""
+    from vitac_hw.calibration.normalize import frame_drift
+    from vitac_hw.pad.physics import ADC_LEVELS, PadParams
+
+    p = PadParams.from_seed(3, dead_lines=True)
+    alive = p.alive_mask()
+    base = p.true_voltage(np.zeros((16, 16))) * ADC_LEVELS
+    press = np.zeros((16, 16))
+    press[4:7, 1:14] = 3.0     # a bar over 13 of the 16 sense lines: most units of the frame are dimmed
+    frames = np.stack([p.true_voltage(press) * ADC_LEVELS + s for s in (-1.7, 0.0, 2.4, 5.0)])
+    got = frame_drift(frames, base, alive)
+    assert np.allclose(got, [-1.7, 0.0, 2.4, 5.0], atol=0.05)
+    everywhere = np.full((16, 16), 2.0)
+    assert frame_drift(p.true_voltage(everywhere)[None] * ADC_LEVELS + 3.0, base, alive)[0] == 0.0

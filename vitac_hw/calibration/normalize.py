@@ -12,6 +12,8 @@ Drift compensation is explicit: a baseline is whatever no-load frames the caller
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.optimize import minimize_scalar
 
@@ -21,6 +23,7 @@ MICRO = 1e6            # responses are in microsiemens: log(dG/uS)
 FLOOR_BIAS_LSB = 0.5   # the ADC truncates: a noisy mean count sits half an LSB below the input
 DEAD_RATIO = 0.1       # a unit answering a known load with < 10 % of the pad's typical response is dead
 DEAD_LINE_SHARE = 0.75  # a line with this share of dead units has a broken thread
+LOADED_LSB = 6.0       # a unit this far from its line's median is loaded (noise is 1-2 LSB rms)
 
 
 def voltages(counts: np.ndarray, shift_lsb: float = 0.0) -> np.ndarray:
@@ -61,6 +64,29 @@ def drift_shift(baseline_counts: np.ndarray, reference_counts: np.ndarray, alive
     """
     d = np.asarray(baseline_counts, float) - np.asarray(reference_counts, float)
     return float(np.median(d[alive]))
+
+
+def frame_drift(frames: np.ndarray, baseline_counts: np.ndarray, alive: np.ndarray,
+                loaded_lsb: float = LOADED_LSB) -> np.ndarray:
+    """Readout drift (LSB) of each frame (n, rows, cols) since ``baseline_counts``, from the frame itself.
+
+    The readout's drift moves every unit by the same amount, and a sense line (column) that
+    carries no load reads its baseline plus that drift and nothing else, while a loaded line
+    also dims its other units (the shared pull-down). So the drift is the median, over the
+    columns whose units all stay within ``loaded_lsb`` of the column's median, of that median.
+    A frame with every line loaded gets 0 (the baseline alone is then the reference).
+    """
+    dev = np.asarray(frames, float) - np.asarray(baseline_counts, float)
+    alive = np.asarray(alive, bool)
+    median, top, bottom = (np.median, np.max, np.min) if alive.all() else (np.nanmedian, np.nanmax, np.nanmin)
+    if not alive.all():
+        dev = np.where(alive, dev, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # all-dead columns are NaN, and skipped
+        col = median(dev, axis=-2)
+        clean = (top(dev, axis=-2) - col < loaded_lsb) & (col - bottom(dev, axis=-2) < loaded_lsb)
+        drift = np.nanmedian(np.where(clean, col, np.nan), axis=-1)
+    return np.nan_to_num(drift, nan=0.0)
 
 
 def estimate_adc_shift(pairs: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, float]],

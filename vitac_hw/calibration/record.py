@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from vitac_hw.calibration.fit import CURVE_X, LogFit, UnitFit
-from vitac_hw.calibration.normalize import conductance_us, drift_shift
+from vitac_hw.calibration.normalize import conductance_us, drift_shift, frame_drift
 from vitac_hw.errors import UserError
 from vitac_hw.pad.design import REPO_ROOT
 
@@ -128,8 +128,9 @@ class Calibration:
 
         ``baseline`` is optional no-load frames (or their mean) taken just before: with it
         the readout drift since calibration is removed; without it the calibration's own
-        baseline is used. Dead units read 0 and are never in range; above the fitted range
-        the force is held at its top (saturated) and flagged.
+        baseline is used. The drift since that baseline is then measured in each frame, on the
+        sense lines that carry no load (``frame_drift``). Dead units read 0 and are never in
+        range; above the fitted range the force is held at its top (saturated) and flagged.
         """
         counts = np.asarray(frames, float)
         if counts.shape[-2:] != self.shape:
@@ -147,7 +148,10 @@ class Calibration:
         in_range = np.empty(batch.shape, bool)
         live = ~self.dead
         for s in range(0, batch.shape[0], _CHUNK):     # chunks keep every temporary in cache
-            delta = conductance_us(batch[s:s + _CHUNK], shift) - g_base
+            chunk = batch[s:s + _CHUNK]
+            # the readout keeps drifting after the baseline: each frame's own drift, from its unloaded lines
+            shifts = shift + frame_drift(chunk, base, live)[:, None, None]
+            delta = conductance_us(chunk, shifts) - g_base
             f = self._force(delta)
             loaded = (delta > 0) & live
             in_range[s:s + _CHUNK] = loaded & (f >= self.f_min) & (f <= self.f_max)

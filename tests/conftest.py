@@ -42,3 +42,20 @@ def require_tool(*names: str) -> None:
 def tool():
     """Fixture form: ``tool("kicad-cli")`` inside a test."""
     return require_tool
+
+
+@pytest.fixture(scope="module")
+def harness():
+    """The simavr board harness, built once per test module (needs the AVR toolchain and a C compiler)."""
+    from vitac_hw.firmware.build import build_harness
+
+    require_tool("avr-gcc", "avr-size", "make", "cc")
+    return build_harness()
+
+
+@pytest.fixture(scope="module")
+def fw(harness):
+    """The vitac-hw firmware at 2 Mbaud, built after the harness (so a missing toolchain reports once)."""
+    from vitac_hw.firmware.build import build_firmware
+
+    return build_firmware(2_000_000)

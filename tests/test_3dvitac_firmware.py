@@ -8,7 +8,6 @@ import time
 import numpy as np
 import pytest
 import serial
-from conftest import require_tool
 
 from vitac_hw import protocol as P
 from vitac_hw.board import pinmap
@@ -16,15 +15,9 @@ from vitac_hw.codec import decode_bytes
 from vitac_hw.codec_3dvitac import AsciiDecoder, sniff_format
 from vitac_hw.firmware import pins
 from vitac_hw.firmware.bench import inside_code_maps
-from vitac_hw.firmware.build import build_firmware, build_harness, build_official_ascii
+from vitac_hw.firmware.build import build_firmware, build_official_ascii
 from vitac_hw.firmware.simboard import run_board
 from vitac_hw.pad.physics import adc_code
-
-
-@pytest.fixture(scope="module")
-def harness():
-    require_tool("avr-gcc", "avr-size", "make", "cc")
-    return build_harness()
 
 
 def test_official_wiring_file_matches_the_sketch_facts():

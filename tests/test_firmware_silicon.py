@@ -13,11 +13,10 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import require_tool
 
 from vitac_hw import protocol as P
 from vitac_hw.codec import decode_bytes
-from vitac_hw.firmware.build import build_firmware, build_harness
+from vitac_hw.firmware.build import build_firmware
 from vitac_hw.firmware.simboard import board_pty, bootloader_hex, run_board
 from vitac_hw.pad.physics import adc_code
 
@@ -43,17 +42,6 @@ int main(void)
     for (;;) {}
 }
 """
-
-
-@pytest.fixture(scope="module")
-def harness():
-    require_tool("avr-gcc", "avr-size", "make", "cc")
-    return build_harness()
-
-
-@pytest.fixture(scope="module")
-def fw(harness):
-    return build_firmware(2_000_000)
 
 
 def _inside_code_maps(rng: np.random.Generator, n: int) -> np.ndarray:

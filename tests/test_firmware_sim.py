@@ -19,22 +19,11 @@ from conftest import require_tool
 
 from vitac_hw import protocol as P
 from vitac_hw.codec import Ack, Decoder, decode_bytes
-from vitac_hw.firmware.build import build_firmware, build_harness
+from vitac_hw.firmware.build import build_firmware
 from vitac_hw.firmware.simboard import run_board
 from vitac_hw.pad.physics import adc_code
 
 ADC_RATE = {"fast": 1e6 / (13 * 256), "precise": 250e3 / (13 * 256)}
-
-
-@pytest.fixture(scope="module")
-def harness():
-    require_tool("avr-gcc", "avr-size", "make", "cc")
-    return build_harness()
-
-
-@pytest.fixture(scope="module")
-def fw(harness):
-    return build_firmware(2_000_000)
 
 
 def _maps(rng: np.random.Generator, n: int) -> np.ndarray:

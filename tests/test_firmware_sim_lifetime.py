@@ -17,23 +17,10 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import require_tool
 
-from vitac_hw.firmware.build import build_firmware, build_harness
 from vitac_hw.firmware.simboard import pressed_spot_maps
 
 HANG_S = 120  # deadlines only bound a hang on a loaded machine
-
-
-@pytest.fixture(scope="module")
-def harness():
-    require_tool("avr-gcc", "avr-size", "make", "cc")
-    return build_harness()
-
-
-@pytest.fixture(scope="module")
-def fw(harness):
-    return build_firmware(2_000_000)
 
 
 def _with_sigint(disposition: signal.Handlers, argv: list[str]) -> list[str]:

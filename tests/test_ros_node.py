@@ -212,6 +212,23 @@ def _official(raw: np.ndarray, baseline: np.ndarray) -> np.ndarray:
     return (x / np.where(peak >= 12, peak, 100)).reshape(len(raw), -1)
 
 
+def _matched_in_order(legacy: np.ndarray, expected: np.ndarray) -> int:
+    """How many legacy messages pair, in order, with raw frames whose official values they equal: the longest
+    common subsequence of the two frame sequences. A weak press repeats the same few values for many frames, so
+    pairing each message with the first equal frame can run ahead of the truth; the longest pairing cannot.
+    Rows are compared by their values rounded to 1e-9: the official values are counts over a peak of at most
+    100 (or half-counts, from a median baseline), which never lie within rounding error of a 1e-9 boundary."""
+    rows = np.round(np.concatenate([legacy, expected]), 9)
+    _, ids = np.unique(rows, axis=0, return_inverse=True)
+    ids = ids.ravel()
+    mine, theirs = ids[:len(legacy)], ids[len(legacy):]
+    best = np.zeros(len(expected) + 1, np.int64)  # best[k]: longest pairing of the messages so far with expected[:k]
+    for m in mine:
+        step = np.maximum(best[1:], best[:-1] + (theirs == m))
+        best[1:] = np.maximum.accumulate(step)
+    return int(best[-1])
+
+
 def test_two_sim_boards_full_rate_board_stamps_legacy_values_and_clean_sigint(roscore):
     tmp, env = roscore
     pads = ["left", "right"]
@@ -249,27 +266,27 @@ def test_two_sim_boards_full_rate_board_stamps_legacy_values_and_clean_sigint(ro
         legacy, raw = got[f"{pad}_legacy"], got[f"{pad}_raw"]
         assert legacy.shape[1] == 256 and legacy.shape[0] > 100
         expected = _official(raw, baseline)
-        # Legacy messages carry no stamp and either topic may lose a message on a loaded machine, so each
-        # legacy message is paired with the next raw frame (in order) whose official values it equals.
-        matched, j = 0, 0
-        for values in legacy:
-            k = next((k for k in range(j, min(j + 60, len(raw))) if np.allclose(expected[k], values, atol=1e-12)),
-                     None)
-            if k is not None:
-                matched, j = matched + 1, k + 1
-        # a legacy message whose raw frame the subscriber lost (a gap in the raw stamps' grid) cannot be checked
+        # Legacy messages carry no stamp and either topic may lose a message on a loaded machine, so the legacy
+        # messages are paired in order with the raw frames whose official values they equal.
+        matched = _matched_in_order(legacy, expected)
+        # A legacy message whose raw frame the subscriber never had cannot be paired: a raw frame lost on the way
+        # (a gap in the raw stamps' grid), or one outside the raw list because the two topics' connections came
+        # up (or the listener took its snapshot) at different moments: a legacy message that arrived before the
+        # first raw frame or after the last one.
         all_steps = np.round(np.diff(stamps) / SIM_PERIOD_S)
         raw_lost = int(np.clip(all_steps - 1, 0, None).sum())
+        legacy_arrival = got[f"{pad}_legacy_arrival"]
+        outside = int(((legacy_arrival < arrival[0]) | (legacy_arrival > arrival[-1])).sum())
         unmatched = len(legacy) - matched
-        assert unmatched <= raw_lost + 0.01 * len(legacy), \
+        assert unmatched <= raw_lost + outside + 0.01 * len(legacy), \
             f"{pad}: {unmatched} of {len(legacy)} legacy messages are not the official values of a raw frame " \
-            f"({raw_lost} raw frames lost on the way)"
+            f"({raw_lost} raw frames lost on the way, {outside} arrived outside the raw frames' span)"
         first = next((k for k in range(min(len(raw), 60)) if np.allclose(expected[k], legacy[0], atol=1e-12)), None)
         assert legacy.max() > 0.5, "the demo press should show up in the legacy values"
         if first == 20:  # the listener saw the board's first frames, which the baseline is taken from
             np.testing.assert_array_equal(baseline, np.median((raw[:20] >> 2).transpose(0, 2, 1), axis=0))
         report[pad] = {"ratio": round(float(ratio), 4), "least_lag_per_s_ms": np.round(least * 1e3, 2).tolist(),
-                       "legacy_matched": f"{matched}/{len(legacy)}",
+                       "legacy_matched": f"{matched}/{len(legacy)}", "legacy_outside_raw": outside,
                        "baseline_checked": first == 20, "median_lag_ms": round(median * 1e3, 3),
                        "p90_lag_ms": round(float(np.percentile(lag, 90)) * 1e3, 3)}
 

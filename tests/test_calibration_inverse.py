@@ -98,3 +98,46 @@ def test_frame_drift_is_the_readout_shift_the_simulation_added():
     assert np.allclose(got, [-1.7, 0.0, 2.4, 5.0], atol=0.05)
     everywhere = np.full((16, 16), 2.0)
     assert frame_drift(p.true_voltage(everywhere)[None] * ADC_LEVELS + 3.0, base, alive)[0] == 0.0
+
+
+def _knee_record(f_max: float, onset: float = 8.5):
+    """A record with every unit on one hand-made knee curve (dG = 30 uS x curve), 3 % scatter."""
+    from vitac_hw.calibration import Calibration
+    from vitac_hw.calibration.fit import UnitFit
+
+    shape = (16, 16)
+    curve = np.log(30.0) + knee_curve(onset)
+    fit = UnitFit(-1, -1, curve.tolist(), onset, 0.05, 0.1, f_max, 0.99, 0.03, 0.005, 84, 6, 0,
+                  press_scatter=SCATTER)
+    zeros = np.zeros(shape)
+    return Calibration(pad="padK", meta={}, baseline_counts=_knee_counts(zeros), noise_lsb=np.ones(shape),
+                       drift_lsb_per_min=zeros, adc_shift_lsb=0.0,
+                       curve_y=np.broadcast_to(curve, (*shape, CURVE_X.size)).copy(),
+                       onset_n=np.full(shape, onset), f_min=np.full(shape, 0.1), f_max=np.full(shape, f_max),
+                       log_gain=zeros, dead=np.zeros(shape, bool), unit_fits=[fit], pad_fit=fit)
+
+
+def _knee_counts(forces: np.ndarray) -> np.ndarray:
+    """Mean counts by the readout formula written out (v_ij = G_ij / (sum_k G_kj + 1/R_ref), R_ref = 10 kOhm)."""
+    f = np.asarray(forces, float)
+    load = np.where(f > 0, 30.0 * np.exp(np.interp(np.log(np.maximum(f, 1e-9)), CURVE_X, knee_curve(8.5))), 0.0)
+    g = (0.25 + load) * 1e-6
+    return g / (g.sum(axis=-2, keepdims=True) + 1e-4) * 1024 - 0.5
+
+
+def test_the_estimate_ends_at_the_onset_whatever_the_staircase_top():
+    """Past the knee a reading barely tells forces apart, so the estimate must not be decided by how high
+    the session's staircase went (f_max): two records that differ only there give the same forces, never
+    above the onset, and readings past the onset are flagged saturated."""
+    forces = np.zeros((16, 16))
+    applied = [2.0, 5.0, 8.0, 9.0, 11.0, 15.0]
+    for k, f in enumerate(applied):
+        forces[k, 2 * k] = f            # one loaded unit per sense line
+    frame = _knee_counts(forces)
+    low, high = _knee_record(12.0).apply(frame), _knee_record(20.0).apply(frame)
+    cells = tuple(np.array([(k, 2 * k) for k in range(len(applied))]).T)
+    assert np.allclose(low.force_n[cells], high.force_n[cells], rtol=1e-9)
+    assert (low.force_n[cells] <= 8.5 + 1e-9).all()
+    # on the straight part: the inverse, 1.5 s^2 low (see above)
+    assert low.force_n[cells][:2] == pytest.approx(np.array(applied[:2]) * np.exp(-1.5 * SCATTER**2), rel=5e-3)
+    assert low.in_range[cells].tolist() == [True, True, True, False, False, False]

@@ -99,8 +99,12 @@ class Calibration:
         Not the bare inverse of the curve: a reading carries the film's press-to-press scatter,
         and where the curve flattens (saturation) the bare inverse turns that scatter into a
         force error many times larger, always upwards. The table holds the estimate that
-        minimizes the expected squared relative error given the scatter, over the unit's fitted
-        range (``expected_log_force``); on the straight part of the curve it is the inverse.
+        minimizes the expected squared relative error given the scatter (``expected_log_force``);
+        on the straight part of the curve it is the inverse. Its range ends at the unit's
+        saturation onset (or the top of its fitted range, if lower): past the onset a reading
+        barely tells forces apart, so a range reaching further would let the session's highest
+        staircase step, not the reading, decide the estimate. Also returns each unit's top of
+        range and the reading there, above which ``apply`` flags a reading as saturated.
         """
         if self._table is None:
             m = self.curve_x.size
@@ -110,7 +114,8 @@ class Calibration:
             cy = np.maximum.accumulate(cy + np.arange(m) * 1e-9, axis=1)   # strictly increasing per unit
             lo, hi = cy[:, 0], cy[:, -1]
             step = (hi - lo) / (_NODES - 1)
-            top = np.log(self.f_max.ravel())
+            onset = self.onset_n.ravel()
+            top = np.log(np.minimum(self.f_max.ravel(), np.where(np.isfinite(onset), onset, np.inf)))
             # units that share a curve shape up to their level (every uncharacterized unit shares the
             # pad's) share a table: each distinct shape is computed once
             key = np.column_stack([np.round(cy - lo[:, None], 7), np.round(top, 7)])
@@ -120,7 +125,9 @@ class Calibration:
             table = expected_log_force(rel_grid, self.curve_x, shapes, top[first], self.press_scatter)
             table = table[which.ravel()]
             dxdy0 = (self.curve_x[1] - self.curve_x[0]) / np.maximum(cy[:, 1] - cy[:, 0], 1e-9)
-            self._table = (table.ravel(), lo, 1.0 / step, dxdy0, np.arange(cy.shape[0]) * _NODES)
+            y_top = np.array([np.interp(t, self.curve_x, c) for t, c in zip(top, cy, strict=True)])
+            self._table = (table.ravel(), lo, 1.0 / step, dxdy0, np.arange(cy.shape[0]) * _NODES,
+                           np.exp(top).reshape(self.shape), np.exp(y_top).reshape(self.shape))
         return self._table
 
     def apply(self, frames: np.ndarray, baseline: np.ndarray | None = None) -> Calibrated:
@@ -130,7 +137,8 @@ class Calibration:
         the readout drift since calibration is removed; without it the calibration's own
         baseline is used. The drift since that baseline is then measured in each frame, on the
         sense lines that carry no load (``frame_drift``). Dead units read 0 and are never in
-        range; above the fitted range the force is held at its top (saturated) and flagged.
+        range; past a unit's saturation onset (or above its fitted range) the force is at most the
+        onset, and flagged (saturated).
         """
         counts = np.asarray(frames, float)
         if counts.shape[-2:] != self.shape:
@@ -147,6 +155,7 @@ class Calibration:
         force = np.empty(batch.shape)
         in_range = np.empty(batch.shape, bool)
         live = ~self.dead
+        f_top, g_top = self._inverse_table()[-2:]
         for s in range(0, batch.shape[0], _CHUNK):     # chunks keep every temporary in cache
             chunk = batch[s:s + _CHUNK]
             # the readout keeps drifting after the baseline: each frame's own drift, from its unloaded lines
@@ -154,9 +163,9 @@ class Calibration:
             delta = conductance_us(chunk, shifts) - g_base
             f = self._force(delta)
             loaded = (delta > 0) & live
-            in_range[s:s + _CHUNK] = loaded & (f >= self.f_min) & (f <= self.f_max)
-            # above the fitted range the film is saturated: report the top of the range, flagged
-            force[s:s + _CHUNK] = np.where(loaded, np.minimum(f, self.f_max), 0.0)
+            in_range[s:s + _CHUNK] = loaded & (f >= self.f_min) & (delta <= g_top)
+            # past its onset (or its fitted range) the film is saturated: at most the top of the range, flagged
+            force[s:s + _CHUNK] = np.where(loaded, np.minimum(f, f_top), 0.0)
         if single:
             force, in_range = force[0], in_range[0]
         return Calibrated(force, np.clip(force / self.saturation_n, 0.0, 1.0), in_range)
@@ -166,7 +175,7 @@ class Calibration:
 
         Below a curve its lowest segment continues (a power law); above it the top of the grid.
         """
-        table, lo, inv_step, dxdy0, offset = self._inverse_table()
+        table, lo, inv_step, dxdy0, offset = self._inverse_table()[:5]
         n_units = lo.size
         y = np.log(np.maximum(delta_us.reshape(-1, n_units), 1e-30))
         t = (y - lo) * inv_step

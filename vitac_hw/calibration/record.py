@@ -43,7 +43,8 @@ def validate_pad_name(name: str) -> str:
 
 @dataclass
 class Calibrated:
-    """A calibrated batch of frames: newtons, [0, 1], and where the estimate is inside the fitted range."""
+    """A calibrated batch of frames: newtons, [0, 1], and where a reading is inside its unit's range (from the
+    bottom of the fitted range up to the saturation onset)."""
 
     force_n: np.ndarray
     normalized: np.ndarray

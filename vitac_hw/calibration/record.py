@@ -115,8 +115,9 @@ class Calibration:
             cy = np.maximum.accumulate(cy + np.arange(m) * 1e-9, axis=1)   # strictly increasing per unit
             lo, hi = cy[:, 0], cy[:, -1]
             step = (hi - lo) / (_NODES - 1)
-            onset = self.onset_n.ravel()
-            top = np.log(np.minimum(self.f_max.ravel(), np.where(np.isfinite(onset), onset, np.inf)))
+            onset, f_min = self.onset_n.ravel(), self.f_min.ravel()
+            usable = np.isfinite(onset) & (onset > f_min)   # an onset at the foot of a curve is no range top
+            top = np.log(np.minimum(self.f_max.ravel(), np.where(usable, onset, np.inf)))
             # units that share a curve shape up to their level (every uncharacterized unit shares the
             # pad's) share a table: each distinct shape is computed once
             key = np.column_stack([np.round(cy - lo[:, None], 7), np.round(top, 7)])

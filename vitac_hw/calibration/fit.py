@@ -367,10 +367,11 @@ def pad_shape(fits: list[UnitFit]) -> UnitFit:
                    rmse_within=float(np.median([u.rmse_within for u in fits])),
                    n_points=sum(u.n_points for u in fits), n_presses=sum(u.n_presses for u in fits),
                    n_outliers=sum(u.n_outliers for u in fits), hysteresis=float(np.median(hyst)) if hyst else None,
-                   press_scatter=_median_finite([u.press_scatter for u in fits]))
+                   press_scatter=median_finite([u.press_scatter for u in fits]))
 
 
-def _median_finite(values: list[float]) -> float:
+def median_finite(values: list[float]) -> float:
+    """Median of the finite values; NaN if there are none (a unit fit may have no scatter estimate)."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     return float(np.median(v)) if v.size else float("nan")

@@ -12,10 +12,11 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
-from vitac_hw.calibration.fit import CURVE_X, LogFit, UnitFit
+from vitac_hw.calibration.fit import CURVE_X, LogFit, UnitFit, median_finite
 from vitac_hw.calibration.normalize import conductance_us, drift_shift, frame_drift
 from vitac_hw.errors import UserError
 from vitac_hw.pad.design import REPO_ROOT
@@ -39,6 +40,18 @@ def validate_pad_name(name: str) -> str:
         raise CalibrationError(f"invalid pad name {name!r}: use 1-64 letters, digits, '-', '_' or '.', "
                                "starting with a letter or digit, without '/' or '..'")
     return name
+
+
+class _Inverse(NamedTuple):
+    """Every unit's force estimate tabulated for index arithmetic, and where each unit's range ends."""
+
+    table: np.ndarray      # ln F estimates, _NODES per unit, flattened
+    lo: np.ndarray         # each unit's lowest reading (ln dG/uS) on its grid
+    inv_step: np.ndarray   # 1 / grid step of the reading
+    dxdy0: np.ndarray      # the curve's lowest inverse slope, for extrapolating below it
+    offset: np.ndarray     # each unit's first index into ``table``
+    f_top: np.ndarray      # (rows, cols) top of each unit's range (N): its onset, or its fitted top
+    g_top: np.ndarray      # (rows, cols) the reading there (uS), above which a reading is saturated
 
 
 @dataclass
@@ -72,7 +85,7 @@ class Calibration:
     metrics: dict = field(default_factory=dict)
     log_fit: LogFit | None = None  # the paper's reading = a + b ln F for the pad (report only)
     curve_x: np.ndarray = field(default_factory=lambda: CURVE_X.copy())
-    _table: tuple | None = field(default=None, repr=False, compare=False)
+    _table: _Inverse | None = field(default=None, repr=False, compare=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -89,11 +102,10 @@ class Calibration:
     @property
     def press_scatter(self) -> float:
         """The film's press-to-press scatter (ln, 1 sigma) measured by the unit fits; 0 if unknown."""
-        v = np.array([u.press_scatter for u in self.unit_fits], float)
-        v = v[np.isfinite(v)]
-        return float(np.median(v)) if v.size else 0.0
+        scatter = median_finite([u.press_scatter for u in self.unit_fits])
+        return scatter if np.isfinite(scatter) else 0.0
 
-    def _inverse_table(self) -> tuple[np.ndarray, ...]:
+    def _inverse_table(self) -> _Inverse:
         """Each unit's force estimate x(y) = ln F on its own uniform grid of y, for index arithmetic
         instead of a search (what makes ``apply`` fast). Built once per record.
 
@@ -128,8 +140,8 @@ class Calibration:
             table = table[which.ravel()]
             dxdy0 = (self.curve_x[1] - self.curve_x[0]) / np.maximum(cy[:, 1] - cy[:, 0], 1e-9)
             y_top = np.array([np.interp(t, self.curve_x, c) for t, c in zip(top, cy, strict=True)])
-            self._table = (table.ravel(), lo, 1.0 / step, dxdy0, np.arange(cy.shape[0]) * _NODES,
-                           np.exp(top).reshape(self.shape), np.exp(y_top).reshape(self.shape))
+            self._table = _Inverse(table.ravel(), lo, 1.0 / step, dxdy0, np.arange(cy.shape[0]) * _NODES,
+                                   np.exp(top).reshape(self.shape), np.exp(y_top).reshape(self.shape))
         return self._table
 
     def apply(self, frames: np.ndarray, baseline: np.ndarray | None = None) -> Calibrated:
@@ -157,7 +169,7 @@ class Calibration:
         force = np.empty(batch.shape)
         in_range = np.empty(batch.shape, bool)
         live = ~self.dead
-        f_top, g_top = self._inverse_table()[-2:]
+        inverse = self._inverse_table()
         for s in range(0, batch.shape[0], _CHUNK):     # chunks keep every temporary in cache
             chunk = batch[s:s + _CHUNK]
             # the readout keeps drifting after the baseline: each frame's own drift, from its unloaded lines
@@ -165,9 +177,9 @@ class Calibration:
             delta = conductance_us(chunk, shifts) - g_base
             f = self._force(delta)
             loaded = (delta > 0) & live
-            in_range[s:s + _CHUNK] = loaded & (f >= self.f_min) & (delta <= g_top)
+            in_range[s:s + _CHUNK] = loaded & (f >= self.f_min) & (delta <= inverse.g_top)
             # past its onset (or its fitted range) the film is saturated: at most the top of the range, flagged
-            force[s:s + _CHUNK] = np.where(loaded, np.minimum(f, f_top), 0.0)
+            force[s:s + _CHUNK] = np.where(loaded, np.minimum(f, inverse.f_top), 0.0)
         if single:
             force, in_range = force[0], in_range[0]
         return Calibrated(force, np.clip(force / self.saturation_n, 0.0, 1.0), in_range)
@@ -177,7 +189,8 @@ class Calibration:
 
         Below a curve its lowest segment continues (a power law); above it the top of the grid.
         """
-        table, lo, inv_step, dxdy0, offset = self._inverse_table()[:5]
+        inv = self._inverse_table()
+        table, lo, inv_step, dxdy0, offset = inv.table, inv.lo, inv.inv_step, inv.dxdy0, inv.offset
         n_units = lo.size
         y = np.log(np.maximum(delta_us.reshape(-1, n_units), 1e-30))
         t = (y - lo) * inv_step

@@ -129,8 +129,11 @@ def test_hysteresis_measures_the_unloading_excess():
     rng = np.random.default_rng(6)
     (u,) = fit_units(_presses(lambda r, c, f: _unit_curve(p, r, c, f), [(8, 8)], rng, scatter=0.0, noise=0.001))
     f = np.array([2.0, 4.0, 6.0])
-    assert hysteresis(u, f, u.predict(f) + np.log(1.08)) == pytest.approx(0.08, abs=0.01)
-    assert hysteresis(u, f[:1], u.predict(f[:1])) is None
+    load = np.array([1.0, 3.0, 5.0, 8.0])
+    press = np.log(1.03)       # this press sits 3 % above the unit's mean curve, on both of its branches
+    assert hysteresis(u, f, u.predict(f) + np.log(1.08) + press, load, u.predict(load) + press) == pytest.approx(
+        0.08, abs=0.005)
+    assert hysteresis(u, f[:1], u.predict(f[:1]), load, u.predict(load)) is None
 
 
 def test_pad_shape_is_the_shape_shared_by_units_of_different_gain():

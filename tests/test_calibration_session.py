@@ -71,6 +71,20 @@ def _onset_by_hand(truth: PadParams, r: int, c: int) -> float:
     return float(f[np.argmax((f > 4) & (np.gradient(y, x) < 0.5 * chord))])
 
 
+def _level_errors(cal: Calibration, truth: PadParams) -> tuple[np.ndarray, np.ndarray]:
+    """Each characterized unit's curve against its hidden noise-free curve over 2-5 N (ln), without and with
+    the level shift the equilibration presses gave it; the part common to every unit (creep) removed."""
+    after = []
+    for u in cal.unit_fits:
+        forces = np.zeros((3, truth.rows, truth.cols))
+        forces[:, u.row, u.col] = (2.0, 3.0, 5.0)
+        g = truth.load_conductance(forces)[:, u.row, u.col] * 1e6
+        after.append(float(np.mean(u.predict(np.array([2.0, 3.0, 5.0])) - np.log(g))))
+    after = np.array(after)
+    before = after - np.array([u.level_shift for u in cal.unit_fits])
+    return before - before.mean(), after - after.mean()
+
+
 def test_full_session_meets_every_acceptance_figure(tmp_path):
     run = _cli(["calibrate", "t-full", "--port", "sim://t-full?seed=2&dead=1&law=curved", "--gauge", "sim://gauge",
                 "--json", "--out", str(tmp_path / "rec")])
@@ -85,6 +99,11 @@ def test_full_session_meets_every_acceptance_figure(tmp_path):
     for u in cal.unit_fits:      # each onset against the truth curve's, by a second implementation written here
         assert abs(u.onset_n - _onset_by_hand(truth, u.row, u.col)) <= 0.5, (u.row, u.col)
     assert m["cv_before"] / m["cv_after"] >= 3.0
+    # the block presses moved every unit's level; 10 units only bound a wrong sign (which would leave about 1.7x
+    # the error), the narrowing itself is measured on many units in test_calibration_levels.py
+    before, after = _level_errors(cal, truth)
+    assert all(u.level_presses >= 5 for u in cal.unit_fits)
+    assert np.std(after) < 1.3 * np.std(before), (before, after)
     # the output contract
     assert m["verdict"] == ("pass" if all(c["pass"] for c in m["checks"] + m["sim_checks"]) else "fail")
     assert m["verdict"] == "pass"
@@ -99,7 +118,12 @@ def test_full_session_meets_every_acceptance_figure(tmp_path):
     assert m["crosstalk_residual_ratio"] < 0.01
     expected = [f"row {r}" for r in truth.dead_rows] + [f"col {c}" for c in truth.dead_cols]
     assert m["dead_lines_true"] == expected and m["dead_lines_found"] == expected
-    assert abs(m["hysteresis"] - 0.07) < 0.04          # the sim's unloading excess, averaged over the branch
+    # the sim's unloading excess (its documented hysteresis h * 4 r (1 - r), r = force / press peak) over the branch
+    plan = SessionConfig(pad="t-full", port="", gauge="")
+    r = np.array(plan.unload_forces) / max(plan.unit_forces)
+    expected = float(np.mean(truth.hysteresis * 4 * r * (1 - r)))
+    assert abs(m["hysteresis"] - expected) < 0.01
+    assert all(abs(u.hysteresis - expected) < 0.02 for u in cal.unit_fits), [u.hysteresis for u in cal.unit_fits]
     # the record reloads and calibrates a fresh press of the same pad
     cal = Calibration.load(m["record"])
     assert cal.pad == "t-full" and cal.dead[~truth.alive_mask()].all()

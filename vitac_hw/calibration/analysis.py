@@ -9,6 +9,7 @@ rerun on a journal without touching the bench, and so tests can reach it directl
   follow the drift while it lasts.
 - ADC offset: from the unpressed units on loaded lines (normalize.estimate_adc_shift).
 - Units: joint segmented fit of the loading branches, hysteresis from the unloading one.
+- Levels: the block presses measure each characterized unit's level again (levels.py).
 - Gains: each unit's response under the block tip (uniform pressure, so a known force
   per fully covered unit) against the pad-wide curve.
 - Checks on data not used for fitting: held-out unit presses (force error), a second
@@ -30,9 +31,11 @@ from vitac_hw.calibration.fit import (
     fit_units,
     hysteresis,
     log_fit,
+    median_finite,
     onset_from_curve,
     pad_shape,
 )
+from vitac_hw.calibration.levels import BlockSample, level_shifts
 from vitac_hw.calibration.normalize import (
     MICRO,
     block_sums,
@@ -132,7 +135,7 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
         if unload:
             uf = np.array([p.force_n for p in unload])
             uy = np.array([log_response(delta(p))[r, c] for p in unload])
-            unloads[(r, c)] = (uf, uy)
+            unloads[(r, c)] = (uf, uy, f, y)
             d["unload_force"] += uf.tolist()
             d["unload_y"] += uy.tolist()
             d["unload_counts"] += [p.counts[r, c] - base_of[k].counts[r, c] for p in unload]
@@ -143,12 +146,9 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
             u.hysteresis = hysteresis(u, *unloads[(u.row, u.col)])
         d = unit_data[(u.row, u.col)]
         u.log_fit = log_fit(d["force"], d["counts"]).to_dict()
-    shape = pad_shape(fits)
-    pad_log = log_fit(np.concatenate([d["force"] for d in unit_data.values()]),
-                      np.concatenate([d["counts"] for d in unit_data.values()]))
 
-    # equilibration gains from the block loads
-    samples: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    # the block loads: each unit's log response where the tip covers it fully, with its known force
+    captures = []   # (press, point, force per unit, usable for a gain)
     block_loads: dict[float, dict[str, list]] = {}
     for k, pts in presses.items():
         if pts[0].step != "blocks":
@@ -160,13 +160,21 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
                 continue
             f_unit = share * p.force_n
             y = log_response(delta(p))
-            ok = covered & np.isfinite(y) & (f_unit >= GAIN_MIN_FORCE_N)
-            resid = y - shape.predict(np.maximum(f_unit, 1e-9))
-            for r, c in zip(*np.nonzero(ok), strict=True):
-                samples.setdefault((int(r), int(c)), []).append((float(resid[r, c]), float(f_unit[r, c])))
+            captures.append((k, p, f_unit, y, covered & np.isfinite(y) & (f_unit >= GAIN_MIN_FORCE_N)))
             bl = block_loads.setdefault(p.target_n, {"raw": [], "press": []})
             bl["raw"].append(p.counts - base_of[k].counts)
             bl["press"].append(k)
+    _narrow_levels(fits, captures)
+    shape = pad_shape(fits)
+    pad_log = log_fit(np.concatenate([d["force"] for d in unit_data.values()]),
+                      np.concatenate([d["counts"] for d in unit_data.values()]))
+
+    # equilibration gains of every unit against the pad-wide curve
+    samples: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    for _, _, f_unit, y, ok in captures:
+        resid = y - shape.predict(np.maximum(f_unit, 1e-9))
+        for r, c in zip(*np.nonzero(ok), strict=True):
+            samples.setdefault((int(r), int(c)), []).append((float(resid[r, c]), float(f_unit[r, c])))
     log_gain = np.full((rows, cols), np.nan)
     for (r, c), v in samples.items():
         # inverse-variance weights: a reading's relative noise (ADC noise, quantization) falls as 1/force
@@ -205,6 +213,19 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
     an.checks, an.sim_checks = _checks(an.metrics, truth is not None)
     cal.metrics = an.metrics
     return an
+
+
+def _narrow_levels(fits: list[UnitFit], captures) -> None:
+    """Move each characterized unit's curve by the level error its block presses measure (levels.py)."""
+    samples = [BlockSample((u.row, u.col), k, p.target_n, float(y[u.row, u.col] - u.predict(f_unit[u.row, u.col])),
+                           float(f_unit[u.row, u.col]))
+               for k, p, f_unit, y, ok in captures for u in fits if ok[u.row, u.col]]
+    scatter = median_finite([u.press_scatter for u in fits])
+    n_presses = float(np.median([u.n_presses for u in fits]))
+    for (r, c), (shift, n) in level_shifts(samples, scatter**2 / n_presses).items():
+        u = next(u for u in fits if (u.row, u.col) == (r, c))
+        u.curve_y = (u.curve + shift).tolist()
+        u.level_shift, u.level_presses = shift, n
 
 
 def true_onset(truth, row: int, col: int) -> float:

@@ -27,7 +27,7 @@ one used for the inverse map.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
@@ -160,7 +160,8 @@ class UnitFit:
     log_fit: dict | None = None       # the paper's reading = a + b ln F (LogFit.to_dict)
     press_scatter: float = float("nan")   # press-to-press scatter of the level (ln, 1 sigma): the spread of
     #                                       the fitted press intercepts, what no single press can average out
-    extra: dict = field(default_factory=dict)
+    level_shift: float = 0.0    # ln shift of the curve by the equilibration presses (levels.py)
+    level_presses: int = 0      # the block presses that shift rests on
 
     @property
     def curve(self) -> np.ndarray:
@@ -338,14 +339,22 @@ def _onset(curve, lo_x, hi_x, tb, knots, delta, cov_uu) -> tuple[float, float]:
     return onset, float(onset * min(sigma_x, 1.0))
 
 
-def hysteresis(fit: UnitFit, unload_force_n: np.ndarray, unload_log_response: np.ndarray) -> float | None:
-    """Mean relative excess of the unloading branch over the fitted loading curve (None without data)."""
-    f = np.asarray(unload_force_n, float)
-    y = np.asarray(unload_log_response, float)
+def hysteresis(fit: UnitFit, unload_force_n: np.ndarray, unload_log_response: np.ndarray,
+               load_force_n: np.ndarray, load_log_response: np.ndarray) -> float | None:
+    """Mean relative excess of the unloading branch over the loading curve (None without data).
+
+    The loading branch is the same press's: a press sits above or below the unit's mean curve by
+    the film's press-to-press scatter (~3 %, a third of the hysteresis itself), and both branches
+    of one press share it, so the excess is taken over the curve moved to that press's level.
+    """
+    f, y = np.asarray(unload_force_n, float), np.asarray(unload_log_response, float)
+    fl, yl = np.asarray(load_force_n, float), np.asarray(load_log_response, float)
     keep = (f >= fit.f_min) & (f <= fit.f_max) & np.isfinite(y)
-    if keep.sum() < 2:
+    keep_l = (fl >= fit.f_min) & (fl <= fit.f_max) & np.isfinite(yl)
+    if keep.sum() < 2 or keep_l.sum() < 2:
         return None
-    return float(np.mean(np.expm1(y[keep] - fit.predict(f[keep]))))
+    level = float(np.median(yl[keep_l] - fit.predict(fl[keep_l])))
+    return float(np.mean(np.expm1(y[keep] - level - fit.predict(f[keep]))))
 
 
 def pad_shape(fits: list[UnitFit]) -> UnitFit:

@@ -263,7 +263,8 @@ def tables(an: Analysis) -> dict[str, pd.DataFrame]:
         "row": u.row, "col": u.col, "onset_n": u.onset_n, "onset_sigma_n": u.onset_sigma_n,
         "onset_true_n": an.true_onsets.get((u.row, u.col), np.nan),
         "r2": u.r2, "residual_rms_pct": 100 * u.rmse, "f_min_n": u.f_min, "f_max_n": u.f_max,
-        "points": u.n_points, "outliers": u.n_outliers,
+        "points": u.n_points, "outliers": u.n_outliers, "press_scatter_pct": 100 * u.press_scatter,
+        "level_shift_pct": 100 * u.level_shift, "level_block_presses": u.level_presses,
         "hysteresis_pct": np.nan if u.hysteresis is None else 100 * u.hysteresis,
         **{f"log_{k}": (u.log_fit or {}).get(k, np.nan) for k in ("a", "b", "r2", "saturation_n")},
     } for u in cal.unit_fits])

@@ -141,3 +141,24 @@ def test_the_estimate_ends_at_the_onset_whatever_the_staircase_top():
     # on the straight part: the inverse, 1.5 s^2 low (see above)
     assert low.force_n[cells][:2] == pytest.approx(np.array(applied[:2]) * np.exp(-1.5 * SCATTER**2), rel=5e-3)
     assert low.in_range[cells].tolist() == [True, True, True, False, False, False]
+
+
+@pytest.mark.parametrize("alpha", [1.0, 0.6])
+def test_the_scatter_floor_is_the_scatter_over_the_slope_on_the_straight_part(alpha):
+    """A unit on a power law of slope alpha, read with 3 % scatter in conductance: each reading is
+    SCATTER / alpha off in ln F, so the floor the record reports for checks at 2-5 N is that."""
+    from vitac_hw.calibration import Calibration
+    from vitac_hw.calibration.analysis import scatter_floor
+    from vitac_hw.calibration.fit import UnitFit
+
+    shape = (16, 16)
+    curve = np.log(30.0) + knee_curve(9.5, alpha)
+    fit = UnitFit(5, 5, curve.tolist(), 9.5, 0.05, 0.1, 12.0, 0.99, 0.03, 0.005, 84, 6, 0, press_scatter=SCATTER)
+    zeros = np.zeros(shape)
+    cal = Calibration(pad="padF", meta={}, baseline_counts=zeros, noise_lsb=np.ones(shape), drift_lsb_per_min=zeros,
+                      adc_shift_lsb=0.0, curve_y=np.broadcast_to(curve, (*shape, CURVE_X.size)).copy(),
+                      onset_n=np.full(shape, 9.5), f_min=np.full(shape, 0.1), f_max=np.full(shape, 12.0),
+                      log_gain=zeros, dead=np.zeros(shape, bool), unit_fits=[fit], pad_fit=fit)
+    forces = np.array([2.0, 3.0, 4.0, 5.0])
+    floor = scatter_floor(cal, np.array([[5, 5]] * forces.size), forces)
+    assert floor == pytest.approx(SCATTER / alpha, rel=0.08)

@@ -228,6 +228,28 @@ def _narrow_levels(fits: list[UnitFit], captures) -> None:
         u.level_shift, u.level_presses = shift, n
 
 
+def scatter_floor(cal: Calibration, units: np.ndarray, forces: np.ndarray, draws: int = 256) -> float:
+    """The held-out force error the film's press-to-press scatter alone would give these checks.
+
+    Each check (unit, gauge force) is replayed ``draws`` times on the unit's own fitted curve, its
+    reading moved by a fresh draw of the measured scatter and read back through the record's
+    estimate. What a session's error has beyond it is the calibration's (level, shape, drift);
+    up to it, only more check presses (a steadier figure) or a steadier film help.
+    """
+    rows, cols = cal.shape
+    fits = {(u.row, u.col): u for u in cal.unit_fits}
+    f_top = cal._inverse_table().f_top
+    rng = np.random.default_rng(0)     # fixed: the floor is a property of the record, not of a run
+    rel = []
+    for (r, c), force in zip(units, forces, strict=True):
+        y = fits[(int(r), int(c))].predict(float(force)) + rng.normal(0.0, cal.press_scatter, draws)
+        delta = np.zeros((draws, rows * cols))
+        delta[:, r * cols + c] = np.exp(y)
+        est = np.minimum(cal._force(delta)[:, r * cols + c], f_top[r, c])
+        rel.append(est / force - 1.0)
+    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")
+
+
 def true_onset(truth, row: int, col: int) -> float:
     """A simulated unit's own saturation onset: ``onset_from_curve`` on its noise-free curve."""
     f = np.exp(CURVE_X[(CURVE_X >= np.log(0.5)) & (CURVE_X <= np.log(20.0))])
@@ -330,6 +352,7 @@ def _metrics(an: Analysis, presses, shift, drift_at, dead_rows, dead_cols, truth
         rel = (chk["estimate"][band] - chk["gauge"][band]) / chk["gauge"][band]
         m["force_rel_rmse"] = float(np.sqrt(np.mean(rel**2)))
         m["force_rel_bias"] = float(np.mean(rel))
+        m["force_rel_scatter_floor"] = scatter_floor(cal, chk["unit"][band], chk["gauge"][band])
     if an.verify:
         m["cv_before"] = coefficient_of_variation(an.verify["before"])
         m["cv_after"] = coefficient_of_variation(an.verify["after"])
@@ -375,3 +398,23 @@ def _metrics(an: Analysis, presses, shift, drift_at, dead_rows, dead_cols, truth
         m["adc_shift_true_lsb"] = float(truth.adc_offset_lsb)
         m["response_law_true"] = truth.law
     return m
+
+
+def floor_text(m: dict, cal: Calibration) -> str:
+    """What part of the held-out force error the film itself sets. Read with a FAIL, it says whether
+    to recalibrate (the calibration adds much) or to accept the film (the error is at its floor)."""
+    err, floor = m.get("force_rel_rmse"), m.get("force_rel_scatter_floor")
+    if err is None or floor is None or not np.isfinite(floor) or not cal.unit_fits:
+        return ""
+    # the scatter is the median of per-unit spreads of a few press intercepts: its own relative error
+    dof = max(float(np.median([u.n_presses for u in cal.unit_fits])) - 1.0, 1.0)
+    unsure = 1.25 / np.sqrt(2.0 * dof * len(cal.unit_fits))
+    text = (f"The film's own press-to-press scatter ({cal.press_scatter:.1%} per press as the fit measured it, "
+            f"to about ±{unsure:.0%}) alone would give a held-out force error of about {floor:.1%} on these "
+            f"checks (measured: {err:.1%}). ")
+    if err <= floor * (1.0 + unsure):
+        return text + ("So the error is at the film's floor: recalibrating will not lower it; more --check-presses "
+                       "make the figure itself steadier.")
+    rest = np.sqrt(err**2 - floor**2)
+    return text + (f"The calibration adds about {rest:.1%} in quadrature (levels, curve shapes, drift): more "
+                   "--presses narrow the levels.")

@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from vitac_hw.calibration.analysis import CHECK_TEXT, Analysis  # noqa: E402
+from vitac_hw.calibration.analysis import CHECK_TEXT, Analysis, floor_text  # noqa: E402
 from vitac_hw.calibration.fit import ONSET_REF_N, ONSET_SLOPE_FRACTION  # noqa: E402
 
 DPI = 110
@@ -333,6 +333,7 @@ def write_report(an: Analysis, directory: Path, tables_dir: Path | None = None) 
              "force settled or moved (normal: each level waits for a steady gauge). "
              f"Saturation onset of the pad: {cal.saturation_n:.2f} N (top of the [0, 1] scale). "
              f"Dead lines: {', '.join(m.get('dead_lines_found', [])) or 'none'}.</p>")
+    notes += f"<p>{html.escape(floor_text(m, cal))}</p>"
     figs = "".join(f"<h2>{html.escape(t)}</h2><img src='{f}' alt='{html.escape(t)}'>" for t, f in figures)
     tab_html = "".join(f"<h2>Table: {name} ({name}.csv)</h2>" + df.to_html(index=False, float_format="%.4g",
                                                                             border=0, na_rep="")

@@ -64,7 +64,7 @@ def calibrate(
     the same command after a crash, an unplugged gauge or Ctrl-C resumes.
     On sim:// it runs unattended and adds the errors against the simulated pad's truth.
     """
-    from vitac_hw.calibration.analysis import analyze
+    from vitac_hw.calibration.analysis import analyze, floor_text
     from vitac_hw.calibration.plan import SessionConfig, staircase
     from vitac_hw.calibration.record import PADS_DIR, keep_previous, validate_pad_name
     from vitac_hw.calibration.session import Session, is_sim
@@ -131,6 +131,8 @@ def calibrate(
                       f"(limit {c['limit']:g} {c['unit']})")
     console.print(f"  saturation onset {m['saturation_onset_n']:.2f} N, dead lines: "
                   f"{', '.join(m['dead_lines_found']) or 'none'}")
+    if text := floor_text(m, cal):
+        console.print(f"  {text}", soft_wrap=False)
 
 
 def _check_folder(folder: Path, flag: str) -> None:

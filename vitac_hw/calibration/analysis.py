@@ -148,7 +148,7 @@ def analyze(points: list[Point], config: SessionConfig, meta: dict, truth=None) 
         u.log_fit = log_fit(d["force"], d["counts"]).to_dict()
 
     # the block loads: each unit's log response where the tip covers it fully, with its known force
-    captures = []   # (press, point, force per unit, usable for a gain)
+    captures = []   # (press, point, force per unit, log response, usable for a gain)
     block_loads: dict[float, dict[str, list]] = {}
     for k, pts in presses.items():
         if pts[0].step != "blocks":

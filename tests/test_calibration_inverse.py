@@ -162,3 +162,5 @@ def test_the_scatter_floor_is_the_scatter_over_the_slope_on_the_straight_part(al
     forces = np.array([2.0, 3.0, 4.0, 5.0])
     floor = scatter_floor(cal, np.array([[5, 5]] * forces.size), forces)
     assert floor == pytest.approx(SCATTER / alpha, rel=0.08)
+    fit.press_scatter = float("nan")     # one press per unit: the scatter is not measured, so no floor is claimed
+    assert scatter_floor(cal, np.array([[5, 5]] * forces.size), forces) is None

@@ -228,14 +228,17 @@ def _narrow_levels(fits: list[UnitFit], captures) -> None:
         u.level_shift, u.level_presses = shift, n
 
 
-def scatter_floor(cal: Calibration, units: np.ndarray, forces: np.ndarray, draws: int = 256) -> float:
+def scatter_floor(cal: Calibration, units: np.ndarray, forces: np.ndarray, draws: int = 256) -> float | None:
     """The held-out force error the film's press-to-press scatter alone would give these checks.
 
     Each check (unit, gauge force) is replayed ``draws`` times on the unit's own fitted curve, its
     reading moved by a fresh draw of the measured scatter and read back through the record's
     estimate. What a session's error has beyond it is the calibration's (level, shape, drift);
-    up to it, only more check presses (a steadier figure) or a steadier film help.
+    up to it, only more check presses (a steadier figure) or a steadier film help. None when the
+    fit could not measure the scatter (fewer than 3 presses per unit) or there are no checks.
     """
+    if not cal.press_scatter or not len(forces):
+        return None
     rows, cols = cal.shape
     fits = {(u.row, u.col): u for u in cal.unit_fits}
     f_top = cal._inverse_table().f_top
@@ -247,7 +250,7 @@ def scatter_floor(cal: Calibration, units: np.ndarray, forces: np.ndarray, draws
         delta[:, r * cols + c] = np.exp(y)
         est = np.minimum(cal._force(delta)[:, r * cols + c], f_top[r, c])
         rel.append(est / force - 1.0)
-    return float(np.sqrt(np.mean(np.square(rel)))) if rel else float("nan")
+    return float(np.sqrt(np.mean(np.square(rel))))
 
 
 def true_onset(truth, row: int, col: int) -> float:
@@ -404,7 +407,7 @@ def floor_text(m: dict, cal: Calibration) -> str:
     """What part of the held-out force error the film itself sets. Read with a FAIL, it says whether
     to recalibrate (the calibration adds much) or to accept the film (the error is at its floor)."""
     err, floor = m.get("force_rel_rmse"), m.get("force_rel_scatter_floor")
-    if err is None or floor is None or not np.isfinite(floor) or not cal.unit_fits:
+    if err is None or floor is None or not cal.unit_fits:
         return ""
     # the scatter is the median of per-unit spreads of a few press intercepts: its own relative error
     dof = max(float(np.median([u.n_presses for u in cal.unit_fits])) - 1.0, 1.0)

@@ -59,6 +59,14 @@ MUTATIONS = [
              "vitac_hw/gauges/base.py",
              '"lbf": LBF_N,', '"lbf": LBF_N * 1.01,',
              ("tests/test_gauges.py",)),
+    Mutation("levels", "the block presses' level weight set to 1: their mean replaces the fit's level, unweighed",
+             "vitac_hw/calibration/levels.py",
+             "weight = fit_level_var / (fit_level_var + block_var)", "weight = 1.0",
+             ("tests/test_calibration_levels.py",)),
+    Mutation("hysteresis", "the hysteresis against the unit's mean curve, not its own press's level",
+             "vitac_hw/calibration/fit.py",
+             "level = float(np.median(yl[keep_l] - fit.predict(fl[keep_l])))", "level = 0.0",
+             ("tests/test_calibration_fit.py",)),
 ]
 
 

@@ -194,7 +194,7 @@ def _write_table(path, f, g):
 
 
 def test_table_law_follows_the_csv_for_the_nominal_unit(tmp_path):
-    """With gain 1, alpha 1 and f_sat 9.5 N a unit's curve goes through the table's rows (scaled to
+    """With gain 1, alpha 1 and f_sat 9.5 N a unit's curve goes through the clean table's rows (scaled to
     G(1 N) = 25 uS), smoothly: no slope jump at a row, as a film's curve has none."""
     f = np.geomspace(0.05, 20, 25)
     g = 1e-5 * f**0.7 / (1 + (f / 7.0) ** 4) ** (0.7 / 4)
@@ -208,7 +208,7 @@ def test_table_law_follows_the_csv_for_the_nominal_unit(tmp_path):
     # through every row of the CSV (its ratio to the row nearest 1 N is the table's own)
     k1 = int(np.argmin(np.abs(np.log(f))))
     ratio = on_rows / on_rows[np.searchsorted(rows, f[k1])]
-    assert np.allclose(ratio, np.interp(rows, f, g) / g[k1], rtol=2e-5)   # the CSV holds 6 digits
+    assert np.allclose(ratio, np.interp(rows, f, g) / g[k1], rtol=1e-4)   # the CSV holds 6 digits
     assert np.exp(at_1n) == pytest.approx(25e-6, rel=1e-9)
     # between rows: inside the bracket of its neighbours, and the log-log slope has no jump at a row
     mid = np.sqrt(rows[:-1] * rows[1:])
@@ -219,6 +219,36 @@ def test_table_law_follows_the_csv_for_the_nominal_unit(tmp_path):
     left = (_loglog(p, 4, 4, rows[1:-1]) - _loglog(p, 4, 4, rows[1:-1] * np.exp(-h))) / h
     right = (_loglog(p, 4, 4, rows[1:-1] * np.exp(h)) - _loglog(p, 4, 4, rows[1:-1])) / h
     assert np.max(np.abs(left - right)) < 0.01
+
+
+def _onset_by_hand(x: np.ndarray, y: np.ndarray) -> float:
+    """Lowest force above 4 N where the log-log slope is below half its 1-4 N chord slope."""
+    chord = (np.interp(np.log(4.0), x, y) - np.interp(0.0, x, y)) / np.log(4.0)
+    return float(np.exp(x[np.argmax((x > np.log(4.0)) & (np.gradient(y, x) < 0.5 * chord))]))
+
+
+def test_a_noisy_table_is_the_smooth_film_it_was_measured_on(tmp_path):
+    """Rows measured with 0.35 % noise on a film with a sharp knee: the simulated unit's curve keeps the
+    film's saturation onset (an interpolant would carry the rows' noise into the slope that defines it)
+    and stays within the rows' noise of them."""
+    def film(force):
+        return 2e-5 * force**1.15 * np.exp(-0.04 * np.log(force) ** 2) / (1 + (force / 8.5) ** 6) ** (1.15 / 6)
+
+    x = np.linspace(np.log(0.5), np.log(19.0), 6000)
+    truth = _onset_by_hand(x, np.log(film(np.exp(x))))
+    f = np.geomspace(0.1, 20, 32)
+    errors, worst_row = [], 0.0
+    for k in range(8):
+        g = np.maximum.accumulate(film(f) * np.exp(np.random.default_rng(k).normal(0.0, 0.0035, f.size)))
+        table = tmp_path / f"film{k}.csv"
+        _write_table(table, f, g)
+        p = PadParams.from_seed(2, dead_lines=False, law=f"table:{table}")
+        p.gain[:], p.alpha[:], p.f_sat[:] = 1.0, 1.0, 9.5
+        errors.append(_onset_by_hand(x, _loglog(p, 4, 4, np.exp(x))) - truth)
+        on_rows = _loglog(p, 4, 4, f[1:-1]) - _loglog(p, 4, 4, np.array([1.0]))[0]
+        worst_row = max(worst_row, float(np.max(np.abs(on_rows - np.log(g[1:-1] / film(1.0))))))
+    assert np.mean(np.abs(errors)) < 0.15 and np.max(np.abs(errors)) < 0.25, errors
+    assert worst_row < 4 * 0.0035
 
 
 def test_table_law_through_the_url_and_bad_tables_fail_in_one_line(tmp_path):
@@ -234,7 +264,8 @@ def test_table_law_through_the_url_and_bad_tables_fail_in_one_line(tmp_path):
     port.close()
     assert find_rig("tabl").params.law == "table"
     bad = tmp_path / "bad.csv"
-    for text, why in (("force,g\n1,2\n", "header"), ("force_n,conductance_s\n1,2\n2,1\n3,3\n4,4\n", "increasing"),
+    for text, why in (("force,g\n1,2\n", "header"), ("force_n,conductance_s\n1,2\n2,1\n3,3\n4,4\n5,5\n", "increasing"),
+                      ("force_n,conductance_s\n1,1\n2,2\n3,3\n4,4\n", "at least 5 rows"),
                       ("force_n,conductance_s\n1,x\n", "could not convert")):
         bad.write_text(text)
         with pytest.raises(serial.SerialException, match=why) as err:

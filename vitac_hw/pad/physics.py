@@ -23,7 +23,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import make_smoothing_spline
 
 VCC = 5.0
 R_REF_OHM = 10_000.0      # the sense pull-down on the reading board (docs/board.md explains the choice)
@@ -36,6 +36,7 @@ LAWS = ("powerlaw", "curved", "soft")   # response families; plus "table:PATH" (
 CURVATURE = (0.02, 0.01)   # "curved": log-log curvature per ln^2 N, mean and unit-to-unit spread
 SOFT_KNEE = 3.0            # "soft": a gentle saturation knee (the slope halves at f_sat all the same)
 NOMINAL_ONSET_N = 9.5      # a table's nominal curve is stretched per unit by f_sat / this
+TABLE_GRID = 4096          # points of a table's curve in ln F (< 0.002 between points over 0.05-20 N)
 
 
 class LawError(ValueError):
@@ -64,8 +65,8 @@ class ResponseTable:
             data = np.array([[float(x) for x in r] for r in rows[1:] if r and any(x.strip() for x in r)], float)
         except ValueError as exc:
             raise LawError(f"response table {path}: {exc}") from None
-        if data.ndim != 2 or data.shape[0] < 4 or data.shape[1] != 2 or not np.isfinite(data).all():
-            raise LawError(f"response table {path}: need at least 4 rows of two numbers")
+        if data.ndim != 2 or data.shape[0] < 5 or data.shape[1] != 2 or not np.isfinite(data).all():
+            raise LawError(f"response table {path}: need at least 5 rows of two numbers")
         f, g = data[:, 0], data[:, 1]
         if f.min() <= 0 or g.min() <= 0 or np.any(np.diff(f) <= 0) or np.any(np.diff(g) < 0):
             raise LawError(f"response table {path}: forces must be positive and increasing, "
@@ -73,24 +74,31 @@ class ResponseTable:
         return cls(f, g)
 
     def log_curve(self, force: np.ndarray) -> np.ndarray:
-        """ln G(F) through the rows by a monotone cubic (PCHIP) in log-log; below the table its first
-        slope continues, above it the curve is flat.
+        """ln G(F) of the film the rows were measured on; below the table its first slope continues,
+        above it the curve is flat.
 
-        The rows are samples of a film's smooth curve: joined by straight log-log segments its
-        slope would jump at every row, and a saturation onset defined by the slope would sit on
-        whichever row the jump happens to cross the threshold.
+        The rows are samples, with their measurement noise, of a film's smooth curve. So the curve
+        is a cubic smoothing spline in log-log through them, its smoothness chosen by generalized
+        cross-validation (``scipy.interpolate.make_smoothing_spline``): clean rows it follows to
+        1e-5, noisy rows to within their noise. Not an interpolant: an interpolant carries the rows'
+        noise into the slope, and a saturation onset defined by the slope then moves with it. A
+        monotone cubic (PCHIP), which an earlier version used, also limits its slopes at every row,
+        which turns a sharp knee sampled by a few rows into a plateau and a cliff. Against the smooth
+        curves five test tables were drawn from, with 0.3-0.4 % row noise, PCHIP put the onset up to
+        0.48 N off, this spline within 0.06 N (docs/simulator.md). Made non-decreasing on its grid.
         """
         x = np.log(np.maximum(np.asarray(force, float), 1e-9))
-        curve, x0, y0, slope0 = self._pchip
-        inside = curve(np.clip(x, x0, float(np.log(self.force_n[-1]))))
-        return np.where(x < x0, y0 + slope0 * (x - x0), inside)
+        grid, y, slope0 = self._curve
+        return np.where(x < grid[0], y[0] + slope0 * (x - grid[0]), np.interp(x, grid, y))
 
     @cached_property
-    def _pchip(self) -> tuple[PchipInterpolator, float, float, float]:
-        """The interpolant (built once: the rig evaluates the curve for every frame)."""
+    def _curve(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The curve on a fine grid of ln F (built once: the rig evaluates it for every frame)."""
         xf, yf = np.log(self.force_n), np.log(self.conductance_s)
-        curve = PchipInterpolator(xf, yf, extrapolate=False)
-        return curve, float(xf[0]), float(yf[0]), float(curve.derivative()(xf[0]))
+        spline = make_smoothing_spline(xf, yf)
+        grid = np.linspace(xf[0], xf[-1], TABLE_GRID)
+        y = np.maximum.accumulate(spline(grid))
+        return grid, y, max(float(spline.derivative()(xf[0])), 0.0)
 
 
 def parse_law(law: str) -> tuple[str, ResponseTable | None, float]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from typing import Any, NoReturn
 
@@ -20,17 +21,29 @@ def fail(message: str, code: int = 2) -> NoReturn:
 
 
 def print_json(obj: Any) -> None:
-    """Print a JSON document on stdout (numpy scalars and arrays allowed)."""
+    """Print a JSON document on stdout (numpy scalars and arrays allowed). A value that is not a
+    finite number (an onset never reached, no scatter measured) is null: NaN and Infinity are not
+    JSON, and strict readers (jq, JavaScript) refuse the whole document for one of them."""
 
     def default(o: Any) -> Any:
         if hasattr(o, "tolist"):
-            return o.tolist()
+            return _finite(o.tolist())
         if hasattr(o, "__fspath__"):
             return str(o)
         raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
-    sys.stdout.write(json.dumps(obj, default=default, indent=2) + "\n")
+    sys.stdout.write(json.dumps(_finite(obj), default=default, indent=2, allow_nan=False) + "\n")
     sys.stdout.flush()
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 def stream_format(value: str) -> str:

@@ -46,21 +46,18 @@ def level_shifts(samples: list[BlockSample], fit_level_var: float) -> dict[tuple
     units = sorted({s.unit for s in samples})
     if len(units) < MIN_UNITS or not np.isfinite(fit_level_var) or fit_level_var <= 0:
         return {}
-    loads = sorted({s.load for s in samples})
-    offset = {}
-    for load in loads:
-        per_unit = [np.mean([s.residual for s in samples if s.load == load and s.unit == u]) for u in units
-                    if any(s.load == load and s.unit == u for s in samples)]
-        offset[load] = float(np.mean(per_unit))
-    press_means: dict[tuple[int, int], list[float]] = {}
-    for u in units:
-        by_press: dict[int, list[BlockSample]] = {}
-        for s in samples:
-            if s.unit == u:
-                by_press.setdefault(s.press, []).append(s)
-        # within a press the loads share one draw of the scatter; the heaviest is the least noisy
-        press_means[u] = [float(np.average([s.residual - offset[s.load] for s in v],
-                                           weights=[s.force_n**2 for s in v])) for v in by_press.values()]
+    by_unit_load: dict[tuple[tuple[int, int], float], list[float]] = {}
+    by_unit_press: dict[tuple[int, int], dict[int, list[BlockSample]]] = {u: {} for u in units}
+    for s in samples:
+        by_unit_load.setdefault((s.unit, s.load), []).append(s.residual)
+        by_unit_press[s.unit].setdefault(s.press, []).append(s)
+    offset: dict[float, list[float]] = {}
+    for (_, load), residuals in by_unit_load.items():
+        offset.setdefault(load, []).append(float(np.mean(residuals)))
+    common = {load: float(np.mean(v)) for load, v in offset.items()}
+    # within a press the loads share one draw of the scatter; the heaviest is the least noisy
+    press_means = {u: [float(np.average([s.residual - common[s.load] for s in v], weights=[s.force_n**2 for s in v]))
+                       for v in presses.values()] for u, presses in by_unit_press.items()}
     spreads = [np.var(m, ddof=1) for m in press_means.values() if len(m) >= 2]
     if not spreads:
         return {}
